@@ -1,0 +1,1 @@
+"""Command-line tools; each module registers one ``tyre-ros`` subcommand."""
