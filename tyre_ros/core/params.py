@@ -164,7 +164,9 @@ def _build_schema() -> tuple[ParamSpec, ...]:
     specs = []
     for f in dataclasses.fields(BrushParams):
         meta = f.metadata['spec']
-        specs.append(ParamSpec(name=f.name, default=float(f.default), **meta))
+        default = f.default
+        assert isinstance(default, float)
+        specs.append(ParamSpec(name=f.name, default=default, **meta))
     return tuple(specs)
 
 

@@ -1,0 +1,15 @@
+"""The ROS-free core: tyre models as pure functions of numpy arrays.
+
+This package imports numpy and the standard library only (a test enforces it).
+"""
+
+from .brush import BrushProfile, BrushResult, brush_profile, evaluate_brush
+from .conventions import Regime, Status, regime_text, status_text
+from .errors import TyreModelError, TyreRosError
+from .params import BRUSH_SCHEMA, BrushParams, ParamSpec
+
+__all__ = [
+    'BRUSH_SCHEMA', 'BrushParams', 'BrushProfile', 'BrushResult', 'ParamSpec', 'Regime',
+    'Status', 'TyreModelError', 'TyreRosError', 'brush_profile', 'evaluate_brush',
+    'regime_text', 'status_text',
+]

@@ -1,0 +1,413 @@
+"""The Sorniotti-Vigliani (2006) anisotropic brush model, as restored in MODEL.md.
+
+``evaluate_brush`` is the closed form of MODEL.md sections 2-3: a parabolic pressure
+distribution over a contact patch of half-length ``a`` (eq. 5, exact form), anisotropic
+tread stiffness, adhesion from the leading edge to the transition point ``xt`` (eq. 27) and
+sliding behind it, the friction ellipse (cos for x, sin for y: MODEL.md's correction),
+friction falling with sliding speed in the sliding region (42) and load-dependent friction
+(43) and lateral stiffness (44). Forces are reported in the ISO-W frame: ``fx`` = (32),
+``fy`` = -(33), ``mz`` = -(34).
+
+The closed form is written in the dimensionless transition point xi = xt/a in [-1, 1]:
+
+* adhesion share of the stiffness integral: ``(1 - xi)^2 / 2`` (times a^2)
+* share of the load in the sliding region: ``(1 + xi)^2 (2 - xi) / 4``
+* adhesion moment: ``(1 - xi)^2 (1 + 2 xi) / 6`` (times a^3)
+* sliding moment: ``-3 (1 - xi^2)^2 / 16`` (times a)
+
+which are the paper's polynomials (32)-(34) factored; the factored form keeps full precision
+at both ends (free rolling, xi = -1, and the total-sliding threshold, xi = 1).
+
+Two code paths compute the same equations: a chunked numpy path for arrays and a scalar
+``math`` path for small batches (a 4-wheel call), where numpy's per-call overhead would
+dominate. The tests hold both to an independent numerical integration of the distributed
+forces.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Final, NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from .conventions import ALPHA_LIMIT, SLIP_LOCKED, Regime, Status, regime_text, status_text
+from .params import BrushParams
+
+FloatArray = npt.NDArray[np.float64]
+ArrayLike = npt.ArrayLike
+
+#: Batches up to this size use the scalar path.
+SMALL_BATCH: Final[int] = 8
+#: Chunk length of the numpy path: temporaries stay in cache and below glibc's 128 KiB
+#: mmap threshold (larger chunks page-fault on every temporary and run slower).
+CHUNK: Final[int] = 8192
+
+_NAN = float('nan')
+
+
+class BrushResult(NamedTuple):
+    """Named output arrays of ``evaluate_brush``, all of the broadcast input shape.
+
+    Forces in N and moments in N*m (ISO-W); lengths in m; speeds in m/s; angles in rad.
+    ``regime`` holds ``Regime`` codes and ``status`` holds ``Status`` codes (0 = ok).
+    Invalid samples have NaN in every float output.
+    """
+
+    fx: FloatArray
+    fy: FloatArray
+    mz: FloatArray
+    contact_half_length: FloatArray
+    transition_x: FloatArray
+    adhesion_fraction: FloatArray
+    mu_adhesion: FloatArray
+    mu_sliding: FloatArray
+    sliding_speed: FloatArray
+    cpy: FloatArray
+    theta: FloatArray
+    beta: FloatArray
+    friction_used: FloatArray
+    regime: npt.NDArray[np.int8]
+    status: npt.NDArray[np.uint8]
+
+    @property
+    def mx(self) -> FloatArray:
+        """Overturning moment: the brush model has none (zeros, NaN where invalid)."""
+        return self.fx * 0.0
+
+    @property
+    def my(self) -> FloatArray:
+        """Rolling-resistance moment: the brush model has none (zeros, NaN where invalid)."""
+        return self.fx * 0.0
+
+    def columns(self) -> dict[str, npt.NDArray[np.generic]]:
+        """Every output as ``{name: array}``, in declaration order (for CSV and bags)."""
+        return dict(zip(self._fields, self, strict=True))
+
+    def patch_columns(self) -> dict[str, npt.NDArray[np.generic]]:
+        """The contact-patch state (MODEL.md section 4)."""
+        return {name: getattr(self, name) for name in PATCH_FIELDS}
+
+    def reasons(self) -> list[str]:
+        """One human-readable status per sample (flattened), e.g. ``'ok'``."""
+        return [status_text(int(code)) for code in self.status.ravel()]
+
+    def regime_names(self) -> list[str]:
+        """One regime name per sample (flattened)."""
+        return [regime_text(int(code)) for code in self.regime.ravel()]
+
+
+#: The patch-state fields of ``BrushResult``.
+PATCH_FIELDS: Final[tuple[str, ...]] = (
+    'contact_half_length', 'transition_x', 'adhesion_fraction', 'regime', 'mu_adhesion',
+    'mu_sliding', 'sliding_speed', 'cpy', 'theta', 'beta', 'friction_used')
+_FLOAT_FIELDS: Final[tuple[str, ...]] = BrushResult._fields[:-2]  # regime, status last
+
+
+def evaluate_brush(params: BrushParams, *, vx: ArrayLike, slip: ArrayLike, alpha: ArrayLike,
+                   fz: ArrayLike) -> BrushResult:
+    """Evaluate the brush model on broadcastable inputs (units and signs: MODEL.md §1).
+
+    Never raises for bad samples: a NaN or infinite input, ``slip < -1``,
+    ``|alpha| >= pi/2``, a load whose deflection reaches the unloaded radius, or a load at
+    which friction or lateral stiffness would not be positive gives NaN outputs and a
+    ``status`` naming the problem for that sample only. ``fz <= 0`` gives zero forces and
+    regime ``AIRBORNE``.
+    """
+    flat, shape = _flatten((vx, slip, alpha, fz))
+    n = flat[0].size
+    if n <= SMALL_BATCH:
+        return _small_batch(params, flat, shape)
+    buf = {name: np.empty(n) for name in _FLOAT_FIELDS}
+    regime = np.empty(n, dtype=np.int8)
+    status = np.empty(n, dtype=np.uint8)
+    vx_, slip_, alpha_, fz_ = flat
+    for lo in range(0, n, CHUNK):
+        hi = min(n, lo + CHUNK)
+        _vector(params, vx_[lo:hi], slip_[lo:hi], alpha_[lo:hi], fz_[lo:hi],
+                {k: v[lo:hi] for k, v in buf.items()}, regime[lo:hi], status[lo:hi])
+    shaped = {k: v.reshape(shape) for k, v in buf.items()}
+    return BrushResult(regime=regime.reshape(shape), status=status.reshape(shape), **shaped)
+
+
+def _flatten(inputs: tuple[ArrayLike, ...]) -> tuple[list[FloatArray], tuple[int, ...]]:
+    """The inputs as equal-length 1-D float64 arrays, and their broadcast shape."""
+    if all(type(v) is np.ndarray and v.ndim == 1 and v.dtype == np.float64 for v in inputs):
+        arrays: list[FloatArray] = [v for v in inputs if isinstance(v, np.ndarray)]
+        if len({v.size for v in arrays}) == 1:  # the node's and the replay's case
+            return arrays, arrays[0].shape
+    full = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in inputs))
+    return [np.ascontiguousarray(v).reshape(-1) for v in full], full[0].shape
+
+
+def _small_batch(params: BrushParams, flat: list[FloatArray],
+                 shape: tuple[int, ...]) -> BrushResult:
+    """The scalar path over a few samples, packed into arrays of ``shape``."""
+    n = flat[0].size
+    cols = [v.tolist() for v in flat]
+    rows = [_scalar(params, *sample) for sample in zip(*cols, strict=True)]
+    table = np.array(rows, dtype=np.float64).reshape(n, _N_OUT).T
+    if shape != (n,):
+        table = table.reshape((_N_OUT, *shape))
+    return BrushResult(*table[:-2], table[-2].astype(np.int8),  # type: ignore[call-arg]
+                       table[-1].astype(np.uint8))
+
+
+# --- scalar path --------------------------------------------------------------------------
+
+_N_OUT: Final[int] = len(_FLOAT_FIELDS) + 2
+_INVALID_ROW: Final[tuple[float, ...]] = (_NAN,) * len(_FLOAT_FIELDS)
+
+
+def _invalid(code: Status) -> tuple[float, ...]:
+    return _INVALID_ROW + (float(Regime.INVALID), float(code))
+
+
+def _scalar(p: BrushParams, vx: float, s: float, alpha: float, fz: float) -> tuple[float, ...]:
+    """One sample; returns the float fields in ``_FLOAT_FIELDS`` order, regime, status."""
+    if math.isnan(vx) or math.isnan(s) or math.isnan(alpha) or math.isnan(fz):
+        return _invalid(Status.NAN_INPUT)
+    if math.isinf(vx) or math.isinf(s) or math.isinf(alpha) or math.isinf(fz):
+        return _invalid(Status.INF_INPUT)
+    if s < SLIP_LOCKED:
+        return _invalid(Status.SLIP_BELOW_LOCKED)
+    if abs(alpha) >= ALPHA_LIMIT:
+        return _invalid(Status.ALPHA_OUT_OF_RANGE)
+    ta = math.tan(alpha)
+    vs_norm = math.hypot(s, ta)
+    vs = abs(vx) * vs_norm
+    if vs_norm > 0.0:
+        cos_b, sin_b = s / vs_norm, ta / vs_norm
+    else:
+        cos_b, sin_b = 1.0, 0.0
+    beta = math.atan2(ta, s)
+    dmu = p.mu_load_gradient * (fz - p.mu_reference_load)
+    cpy = p.cpy0 + p.cpy_load_gradient * (fz - p.cpy_reference_load)
+    gx = p.cpx * s
+    gy = cpy * ta
+    th_norm = math.hypot(gx, gy)
+    if th_norm > 0.0:
+        cos_t, sin_t = gx / th_norm, gy / th_norm
+    else:
+        cos_t, sin_t = 1.0, 0.0
+    theta = math.atan2(gy, gx)
+    mu_adh = math.hypot(p.mu_x0 * cos_t, p.mu_y0 * sin_t) + dmu
+    mu_sl = math.hypot(p.mu_x0 * cos_b, p.mu_y0 * sin_b) / (1.0 + p.mu_speed_decay * vs) + dmu
+    if fz <= 0.0:
+        return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, mu_adh, mu_sl, vs, cpy, theta, beta, 0.0,
+                float(Regime.AIRBORNE), float(Status.OK))
+    dz = fz / p.vertical_stiffness
+    r0 = p.unloaded_radius
+    if dz >= r0:
+        return _invalid(Status.LOAD_BEYOND_MODEL)
+    if cpy <= 0.0:
+        return _invalid(Status.STIFFNESS_NOT_POSITIVE)
+    if mu_adh <= 0.0 or mu_sl <= 0.0:
+        return _invalid(Status.FRICTION_NOT_POSITIVE)
+    a2 = dz * (2.0 * r0 - dz)
+    a = math.sqrt(a2)
+    onep = 1.0 + s
+    h = 3.0 * mu_adh * fz * onep
+    # xi = xt/a (27); total sliding (28) where it reaches 1; h = 0 only for a locked wheel
+    xi = min(4.0 * a2 * th_norm / h - 1.0, 1.0) if h > 0.0 else 1.0
+    if xi >= 1.0:
+        regime = Regime.TOTAL_SLIDING
+    else:
+        regime = Regime.PARTIAL_SLIDING if th_norm > 0.0 else Regime.ROLLING
+    inv_onep = 1.0 / onep if onep > 0.0 else 1.0  # the adhesion terms vanish where s = -1
+    sx, sy = s * inv_onep, ta * inv_onep
+    one_m = 1.0 - xi
+    one_p = 1.0 + xi
+    k_adh = 0.5 * a2 * one_m * one_m
+    f_sl = mu_sl * fz * 0.25 * one_p * one_p * (2.0 - xi)
+    fx = p.cpx * k_adh * sx + f_sl * cos_b
+    fy = -(cpy * k_adh * sy + f_sl * sin_b)
+    mz = -(cpy * a2 * a * one_m * one_m * (1.0 + 2.0 * xi) / 6.0 * sy
+           - 0.1875 * mu_sl * fz * a * (one_m * one_p) ** 2 * sin_b)
+    used = math.hypot(fx, fy) / fz
+    return (fx, fy, mz, a, xi * a, 0.5 * one_m, mu_adh, mu_sl, vs, cpy, theta, beta, used,
+            float(regime), float(Status.OK))
+
+
+# --- vector path --------------------------------------------------------------------------
+
+def _vector(p: BrushParams, vx: FloatArray, s: FloatArray, alpha: FloatArray, fz: FloatArray,
+            out: dict[str, FloatArray], regime: npt.NDArray[np.int8],
+            status: npt.NDArray[np.uint8]) -> None:
+    """One chunk of the numpy path; writes into ``out``, ``regime`` and ``status``.
+
+    Written for speed: ``sqrt(x*x + y*y)`` instead of ``hypot`` (8x faster here, and inputs
+    are bounded), 0/0 guards by adding the zero mask instead of ``where``, and the detailed
+    validity checks only when a cheap combined check finds a bad sample.
+    """
+    with np.errstate(all='ignore'):
+        ta = np.tan(alpha)
+        vs_norm = np.sqrt(s * s + ta * ta)
+        vs = out['sliding_speed']
+        np.multiply(np.abs(vx), vs_norm, out=vs)
+        rest = vs_norm == 0.0
+        denom = vs_norm + rest
+        cos_b = (s + rest) / denom          # direction of sliding; (1, 0) at rest
+        sin_b = ta / denom
+        dmu = p.mu_load_gradient * (fz - p.mu_reference_load)
+        cpy = out['cpy']
+        np.multiply(p.cpy_load_gradient, fz - p.cpy_reference_load, out=cpy)
+        cpy += p.cpy0
+        gx = p.cpx * s
+        gy = cpy * ta
+        th_norm = np.sqrt(gx * gx + gy * gy)
+        still = th_norm == 0.0
+        denom = th_norm + still
+        cos_t = (gx + still) / denom        # direction of the adhesion force; (1, 0) at rest
+        sin_t = gy / denom
+        cos_t *= p.mu_x0
+        sin_t *= p.mu_y0
+        mu_adh = out['mu_adhesion']
+        np.sqrt(cos_t * cos_t + sin_t * sin_t, out=mu_adh)
+        mu_adh += dmu
+        cos_m = p.mu_x0 * cos_b
+        sin_m = p.mu_y0 * sin_b
+        mu_sl = out['mu_sliding']
+        np.sqrt(cos_m * cos_m + sin_m * sin_m, out=mu_sl)
+        mu_sl /= p.mu_speed_decay * vs + 1.0
+        mu_sl += dmu
+        dz = fz / p.vertical_stiffness
+        a2 = dz * (2.0 * p.unloaded_radius - dz)
+        a = out['contact_half_length']
+        np.sqrt(a2, out=a)
+        onep = 1.0 + s
+        locked = onep == 0.0
+        h = 3.0 * mu_adh * fz * onep
+        xi = out['transition_x']
+        np.divide(4.0 * a2 * th_norm, h, out=xi)
+        xi -= 1.0
+        np.minimum(xi, 1.0, out=xi)
+        inv_onep = 1.0 / (onep + locked)   # the adhesion terms vanish where s = -1
+        sx = s * inv_onep
+        sy = ta * inv_onep
+        one_m = 1.0 - xi
+        one_p = 1.0 + xi
+        om2 = one_m * one_m
+        k_adh = 0.5 * a2 * om2
+        mu_fz = mu_sl * fz
+        f_sl = mu_fz * (0.25 * one_p * one_p * (2.0 - xi))
+        fx = out['fx']
+        np.multiply(p.cpx * k_adh, sx, out=fx)
+        fx += f_sl * cos_b
+        fy = out['fy']
+        np.multiply(cpy * k_adh, sy, out=fy)
+        fy += f_sl * sin_b
+        np.negative(fy, out=fy)
+        mz = out['mz']
+        np.multiply((a2 * a * (1.0 / 6.0)) * om2 * (1.0 + 2.0 * xi), cpy * sy, out=mz)
+        op = one_m * one_p
+        mz -= (0.1875 * a) * mu_fz * (op * op) * sin_b
+        np.negative(mz, out=mz)
+        np.multiply(0.5, one_m, out=out['adhesion_fraction'])
+        np.arctan2(gy, gx, out=out['theta'])
+        np.arctan2(ta, s, out=out['beta'])
+        used = out['friction_used']
+        np.sqrt(fx * fx + fy * fy, out=used)
+        used /= fz
+        total = xi >= 1.0
+        # PARTIAL_SLIDING (2), +1 where total sliding, -1 where rolling (no slip at all)
+        regime[:] = total
+        np.subtract(regime, still, out=regime, casting='unsafe')
+        regime += np.int8(Regime.PARTIAL_SLIDING)
+        xi *= a
+        status[:] = Status.OK
+        loaded = fz > 0.0
+        # wheels off the ground: zero forces whatever the load-dependent terms say
+        if not loaded.all():
+            air = ~loaded
+            for name in ('fx', 'fy', 'mz', 'contact_half_length', 'transition_x',
+                         'adhesion_fraction', 'friction_used'):
+                out[name][air] = 0.0
+            regime[air] = Regime.AIRBORNE
+        # invalid samples, most fundamental reason last so that it wins
+        suspect = ~np.isfinite(vx + s + alpha + fz)
+        suspect |= s < SLIP_LOCKED
+        suspect |= np.abs(alpha) >= ALPHA_LIMIT
+        suspect |= loaded & ((dz >= p.unloaded_radius) | (cpy <= 0.0) | (mu_adh <= 0.0)
+                             | (mu_sl <= 0.0))
+        if suspect.any():
+            _mark_invalid(p, vx, s, alpha, fz, loaded, dz, cpy, mu_adh, mu_sl, out, regime,
+                          status)
+
+
+def _mark_invalid(p: BrushParams, vx: FloatArray, s: FloatArray, alpha: FloatArray,
+                  fz: FloatArray, loaded: npt.NDArray[np.bool_], dz: FloatArray,
+                  cpy: FloatArray, mu_adh: FloatArray, mu_sl: FloatArray,
+                  out: dict[str, FloatArray], regime: npt.NDArray[np.int8],
+                  status: npt.NDArray[np.uint8]) -> None:
+    """Give invalid samples their status (the first reason in ``_scalar``'s order)."""
+    bad_nan = np.isnan(vx) | np.isnan(s) | np.isnan(alpha) | np.isnan(fz)
+    bad_inf = np.isinf(vx) | np.isinf(s) | np.isinf(alpha) | np.isinf(fz)
+    beyond = loaded & (dz >= p.unloaded_radius)
+    fric = (mu_adh <= 0.0) | (mu_sl <= 0.0)
+    checks = ((loaded & fric, Status.FRICTION_NOT_POSITIVE),
+              (loaded & (cpy <= 0.0), Status.STIFFNESS_NOT_POSITIVE),
+              (beyond, Status.LOAD_BEYOND_MODEL),
+              (np.abs(alpha) >= ALPHA_LIMIT, Status.ALPHA_OUT_OF_RANGE),
+              (s < SLIP_LOCKED, Status.SLIP_BELOW_LOCKED),
+              (bad_inf, Status.INF_INPUT), (bad_nan, Status.NAN_INPUT))
+    invalid = np.zeros(s.shape, dtype=bool)
+    for mask, code in checks:
+        status[mask] = code
+        invalid |= mask
+    for arr in out.values():
+        arr[invalid] = _NAN
+    regime[invalid] = Regime.INVALID
+
+
+# --- contact-patch profiles (MODEL.md section 4) -----------------------------------------
+
+@dataclass(frozen=True)
+class BrushProfile:
+    """Distributions along the patch for one sample, ISO-W frame (y left).
+
+    ``x`` runs from the trailing edge (-a) to the leading edge (+a); ``u``, ``v`` are tread
+    deflections [m]; ``qx``, ``qy``, ``qz`` forces per unit length [N/m]; ``sliding`` marks
+    points behind the transition point. Integrating ``qx``, ``qy`` over ``x`` gives ``fx``,
+    ``fy``, and integrating ``x * qy`` gives ``mz``.
+    """
+
+    x: FloatArray
+    u: FloatArray
+    v: FloatArray
+    qx: FloatArray
+    qy: FloatArray
+    qz: FloatArray
+    sliding: npt.NDArray[np.bool_]
+    result: BrushResult
+
+
+def brush_profile(params: BrushParams, *, vx: float, slip: float, alpha: float, fz: float,
+                  points: int = 101) -> BrushProfile:
+    """The deflections and distributed forces on ``points`` points along the patch."""
+    if points < 2:
+        raise ValueError(f'points must be at least 2, got {points}')
+    res = evaluate_brush(params, vx=vx, slip=slip, alpha=alpha, fz=fz)
+    a = float(res.contact_half_length)
+    x = np.linspace(-a, a, points) if a > 0.0 or math.isnan(a) else np.zeros(points)
+    if int(res.status) != Status.OK or int(res.regime) == Regime.AIRBORNE:
+        fill = np.full(points, _NAN if int(res.status) != Status.OK else 0.0)
+        return BrushProfile(x=x, u=fill, v=fill.copy(), qx=fill.copy(), qy=fill.copy(),
+                            qz=fill.copy(), sliding=np.zeros(points, dtype=bool), result=res)
+    xt = float(res.transition_x)
+    qz = 0.75 * fz / a * (1.0 - (x / a) ** 2)
+    cpy = float(res.cpy)
+    onep = 1.0 + slip
+    sliding = x < xt
+    sx = slip / onep if onep > 0.0 else 0.0
+    sy = math.tan(alpha) / onep if onep > 0.0 else 0.0
+    beta = float(res.beta)
+    mu_sl = float(res.mu_sliding)
+    qx = np.where(sliding, mu_sl * qz * math.cos(beta), params.cpx * (a - x) * sx)
+    qy_paper = np.where(sliding, mu_sl * qz * math.sin(beta), cpy * (a - x) * sy)
+    u = qx / params.cpx
+    v = -qy_paper / cpy
+    return BrushProfile(x=x, u=u, v=v, qx=qx, qy=-qy_paper, qz=qz, sliding=sliding,
+                        result=res)

@@ -1,0 +1,102 @@
+"""Per-wheel counters and their ``/diagnostics`` status (no diagnostic_updater needed).
+
+Levels, per wheel and diagnostics period:
+
+* ``STALE`` -- an input is missing or older than ``input_timeout``: no force is published.
+* ``ERROR`` -- every computation of the period had invalid inputs (no wrench published).
+* ``WARN``  -- some computations of the period had invalid inputs.
+* ``OK``    -- otherwise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+from tyre_ros.core.conventions import Status, status_text
+from tyre_ros.core.sync import ALL_INPUTS, Freshness
+
+OK = DiagnosticStatus.OK
+WARN = DiagnosticStatus.WARN
+ERROR = DiagnosticStatus.ERROR
+STALE = DiagnosticStatus.STALE
+
+
+@dataclass
+class WheelCounters:
+    """What happened to one wheel since start (monotonic counters) and in the last period."""
+
+    computed: int = 0
+    published: int = 0
+    invalid: dict[int, int] = field(default_factory=dict)
+    invalid_total: int = 0
+    last_reason: str = ''
+    incompatible_qos: int = 0
+    # snapshot at the previous report, for rates and per-period levels
+    _prev_received: dict[str, int] = field(default_factory=lambda: dict.fromkeys(ALL_INPUTS, 0))
+    _prev_computed: int = 0
+    _prev_invalid: int = 0
+
+    def count_invalid(self, code: int) -> None:
+        """Count one computation rejected by the model with status ``code``."""
+        self.invalid[code] = self.invalid.get(code, 0) + 1
+        self.invalid_total += 1
+        self.last_reason = status_text(code)
+
+
+def wheel_status(name: str, hardware_id: str, counters: WheelCounters, freshness: Freshness,
+                 received: Mapping[str, int], period_s: float, model: str,
+                 withheld_stale: int) -> DiagnosticStatus:
+    """The status of one wheel; advances the counters' period snapshot.
+
+    ``received`` counts the messages of each input since start (``InputSync`` keeps them).
+    """
+    c = counters
+    computed = c.computed - c._prev_computed
+    invalid = c.invalid_total - c._prev_invalid
+    rates = {n: (received[n] - c._prev_received[n]) / period_s for n in ALL_INPUTS}
+    c._prev_received = dict(received)
+    c._prev_computed = c.computed
+    c._prev_invalid = c.invalid_total
+
+    if not freshness.fresh:
+        level = STALE
+        parts = []
+        if freshness.missing:
+            parts.append('no ' + ', '.join(freshness.missing) + ' received')
+        if freshness.stale:
+            parts.append('stale ' + ', '.join(freshness.stale))
+        message = 'inputs ' + '; '.join(parts)
+    elif computed and invalid >= computed:
+        level, message = ERROR, f'invalid inputs: {c.last_reason}'
+    elif invalid:
+        level = WARN
+        message = f'{invalid} of {computed} computations had invalid inputs: {c.last_reason}'
+    else:
+        level, message = OK, 'ok'
+
+    values = [KeyValue(key='model', value=model)]
+    values += [KeyValue(key=f'rate {n} [Hz]', value=f'{rates[n]:.1f}') for n in ALL_INPUTS]
+    values += [KeyValue(key=f'age {n} [s]', value=f'{age:.3f}')
+               for n, age in freshness.age.items()]
+    values += [
+        KeyValue(key='computations', value=str(c.computed)),
+        KeyValue(key='wrenches published', value=str(c.published)),
+        KeyValue(key='withheld (stale inputs)', value=str(withheld_stale)),
+        KeyValue(key='invalid inputs', value=str(c.invalid_total)),
+        KeyValue(key='last invalid reason', value=c.last_reason),
+        KeyValue(key='incompatible QoS events', value=str(c.incompatible_qos)),
+    ]
+    for code, count in sorted(c.invalid.items()):
+        values.append(KeyValue(key=f'invalid: {_status_name(code)}', value=str(count)))
+    return DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id,
+                            values=values)
+
+
+def _status_name(code: int) -> str:
+    try:
+        return Status(code).name.lower()
+    except ValueError:
+        return f'status_{code}'

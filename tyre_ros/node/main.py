@@ -1,0 +1,82 @@
+"""Entry point of the ``tyre_node`` executable (``ros2 run tyre_ros tyre_node``).
+
+Usage::
+
+    tyre_node [--executor {events,single_threaded}] --ros-args --params-file tyre_node.yaml
+
+``--executor`` overrides the ``executor`` parameter. SIGINT and SIGTERM shut the node down
+cleanly (exit code 0); a bad parameter at start-up is reported on one line (exit code 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+import rclpy
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterException,
+)
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.utilities import remove_ros_args
+
+from tyre_ros.core.errors import TyreRosError
+from tyre_ros.node.ros_params import EXECUTORS
+
+STARTUP_ERRORS = (TyreRosError, InvalidParameterValueException, InvalidParameterTypeException,
+                  ParameterException, ValueError)
+
+
+def make_executor(kind: str) -> Executor:
+    """``events`` -> ``rclpy.experimental.EventsExecutor`` when available, else single-threaded."""
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            return SingleThreadedExecutor()
+        return EventsExecutor()
+    if kind == 'single_threaded':
+        return SingleThreadedExecutor()
+    raise ValueError(f'executor {kind!r} is not one of {", ".join(EXECUTORS)}')
+
+
+def _parse(argv: Sequence[str]) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog='tyre_node', description=__doc__.split('\n')[0])
+    parser.add_argument('--executor', choices=EXECUTORS, default=None,
+                        help='executor (overrides the executor parameter)')
+    return parser.parse_args(list(argv))
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run ``TyreNode`` until SIGINT/SIGTERM; return the process exit code."""
+    argv = list(sys.argv if args is None else args)
+    options = _parse(remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
+    node = None
+    try:
+        from tyre_ros.node.tyre_node import TyreNode
+        try:
+            node = TyreNode()
+        except STARTUP_ERRORS as exc:
+            print(f'tyre_node: error: {exc}', file=sys.stderr)
+            return 1
+        kind = options.executor or str(node.get_parameter('executor').value)
+        executor = make_executor(kind)
+        executor.add_node(node)
+        node.get_logger().info(f'executor: {type(executor).__name__}')
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,272 @@
+"""ROS parameters of ``tyre_node``: descriptors from the core schema, and live validation.
+
+Every brush parameter of ``BRUSH_SCHEMA`` is declared as ``brush.<name>`` with a descriptor
+built from its ``ParamSpec`` (description with unit and range, ``FloatingPointRange``).
+ROS ranges are always inclusive, so an exclusive bound is stated in the description and
+enforced by the core validator. The brush parameters use dynamic typing so that a value
+written as an integer (``mu_x0: 1``) is accepted; the validator converts it to float and
+rejects anything that is not a number.
+
+A live change is checked by building a whole candidate ``TyreModel`` from the current values
+plus the change (``ModelBuilder.candidate``); nothing is stored until that succeeds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Final
+
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from tyre_ros.core.errors import TyreModelError
+from tyre_ros.core.models import MODEL_KINDS, TyreModel
+from tyre_ros.core.params import BRUSH_SCHEMA, BrushParams, ParamSpec
+from tyre_ros.core.sync import POLICIES
+
+BRUSH_PREFIX: Final[str] = 'brush.'
+EXECUTORS: Final[tuple[str, ...]] = ('events', 'single_threaded')
+RELIABILITIES: Final[tuple[str, ...]] = ('best_effort', 'reliable')
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One node setting: name, default, description, and whether it can change live."""
+
+    name: str
+    default: Any
+    description: str
+    read_only: bool = False
+    choices: tuple[str, ...] = ()
+    int_range: tuple[int, int] | None = None
+    float_range: tuple[float, float] | None = None
+
+
+#: The node settings (everything that is not a ``brush.*`` tyre parameter).
+SETTINGS: Final[tuple[Setting, ...]] = (
+    Setting('wheels', ['fl', 'fr', 'rl', 'rr'],
+            'Wheel names; each gets <wheel>/{speed,slip,alpha,fz,camber} inputs and '
+            '<wheel>/{wrench,patch} outputs. Read-only (node structure).', read_only=True),
+    Setting('model', 'brush', 'Tyre model: brush | magic_formula. Can change live.',
+            choices=MODEL_KINDS),
+    Setting('magic_formula.tir_file', '',
+            'Path of the .tir property file used by the magic_formula model. Can change '
+            'live: the file is loaded and checked first, a bad file is rejected.'),
+    Setting('publish_on', 'all_inputs',
+            'When to compute: all_inputs (once every input of a wheel is refreshed), '
+            'any_input (on every input), timer (rate_hz, all wheels in one call). Read-only.',
+            read_only=True, choices=POLICIES),
+    Setting('rate_hz', 100.0, 'Computation rate [Hz] when publish_on is timer. Read-only.',
+            read_only=True, float_range=(0.001, 10000.0)),
+    Setting('input_timeout', 0.5,
+            'Inputs older than this [s] are stale: no force is published from them. '
+            'Range (0, 3600], can change live.', float_range=(0.0, 3600.0)),
+    Setting('frame_id_template', '{wheel}_contact',
+            'Frame id of <wheel>/wrench; {wheel} is replaced by the wheel name. Can change '
+            'live.'),
+    Setting('patch_decimation', 1,
+            'Publish <wheel>/patch every Nth computation of that wheel (0 = never). Can '
+            'change live.', int_range=(0, 1000000)),
+    Setting('qos.reliability', 'best_effort',
+            'Reliability of the input subscriptions: best_effort (accepts reliable and '
+            'best-effort publishers) | reliable. Read-only.', read_only=True,
+            choices=RELIABILITIES),
+    Setting('qos.depth', 10, 'History depth of the input subscriptions. Read-only.',
+            read_only=True, int_range=(1, 10000)),
+    Setting('record.path', '',
+            'Directory for an MCAP recording of every input received and every message '
+            'published; empty = off. Read-only.', read_only=True),
+    Setting('executor', 'events',
+            'Executor used by the tyre_node executable: events (rclpy.experimental.'
+            'EventsExecutor, falls back to single_threaded when unavailable) | '
+            'single_threaded. Read-only.', read_only=True, choices=EXECUTORS),
+)
+BRUSH_SCHEMA_BY_ROS_NAME: Final[dict[str, ParamSpec]] = {
+    BRUSH_PREFIX + spec.name: spec for spec in BRUSH_SCHEMA}
+SETTINGS_BY_NAME: Final[dict[str, Setting]] = {s.name: s for s in SETTINGS}
+
+#: Settings whose live change rebuilds the tyre model.
+MODEL_SETTINGS: Final[frozenset[str]] = frozenset({'model', 'magic_formula.tir_file'})
+
+
+def brush_descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """The descriptor of ``brush.<spec.name>``: unit and range in the text, a ROS range."""
+    exclusive = []
+    if not spec.min_inclusive:
+        exclusive.append(f'{spec.minimum:g} itself is rejected')
+    if not spec.max_inclusive:
+        exclusive.append(f'{spec.maximum:g} itself is rejected')
+    note = f' ({"; ".join(exclusive)})' if exclusive else ''
+    return ParameterDescriptor(
+        name=BRUSH_PREFIX + spec.name,
+        type=ParameterType.PARAMETER_DOUBLE,
+        description=f'{spec.description} Unit: {spec.unit}. Range: {spec.range_text()}{note}.',
+        additional_constraints=(f'float in {spec.range_text()} {spec.unit}; an integer is '
+                                'accepted and converted'),
+        dynamic_typing=True,
+        floating_point_range=[FloatingPointRange(
+            from_value=float(spec.minimum), to_value=float(spec.maximum), step=0.0)],
+    )
+
+
+def setting_descriptor(setting: Setting) -> ParameterDescriptor:
+    """The descriptor of a node setting."""
+    descriptor = ParameterDescriptor(name=setting.name, description=setting.description,
+                                     read_only=setting.read_only)
+    if setting.choices:
+        descriptor.additional_constraints = 'one of: ' + ', '.join(setting.choices)
+    if setting.int_range is not None:
+        descriptor.integer_range = [IntegerRange(from_value=setting.int_range[0],
+                                                 to_value=setting.int_range[1], step=1)]
+    if setting.float_range is not None:
+        descriptor.floating_point_range = [FloatingPointRange(
+            from_value=float(setting.float_range[0]), to_value=float(setting.float_range[1]),
+            step=0.0)]
+    return descriptor
+
+
+def declare_all(node: Node) -> dict[str, Any]:
+    """Declare every parameter on ``node``; return ``{name: value}`` as declared.
+
+    An out-of-range or wrongly typed value in a params file raises
+    ``rclpy.exceptions.InvalidParameterValueException`` / ``InvalidParameterTypeException``
+    here (start-up errors); an integer for a float setting is converted.
+    """
+    values: dict[str, Any] = {}
+    for spec in BRUSH_SCHEMA:
+        name = BRUSH_PREFIX + spec.name
+        param = node.declare_parameter(name, float(spec.default), brush_descriptor(spec))
+        values[name] = param.value
+    for setting in SETTINGS:
+        descriptor = setting_descriptor(setting)
+        if setting.float_range is not None:
+            # dynamic typing so that ``rate_hz: 100`` in YAML does not stop the node
+            descriptor.dynamic_typing = True
+        param = node.declare_parameter(setting.name, setting.default, descriptor)
+        values[setting.name] = param.value
+    return values
+
+
+def as_number(name: str, value: Any) -> float:
+    """``value`` as a float if it is an int or a float, else ``TyreModelError``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TyreModelError(f'value {value!r} of type {type(value).__name__} is not a '
+                             'number', key=name)
+    return float(value)
+
+
+def check_setting(name: str, value: Any) -> Any:
+    """Validate a node-setting value; return it normalised or raise ``TyreModelError``."""
+    setting = SETTINGS_BY_NAME.get(name)
+    if setting is None:
+        return value
+    if setting.choices and value not in setting.choices:
+        raise TyreModelError(f'value {value!r} is not one of {", ".join(setting.choices)}',
+                             key=name)
+    if setting.float_range is not None:
+        number = as_number(name, value)
+        lo, hi = setting.float_range
+        if not lo < number <= hi:
+            raise TyreModelError(f'value {number:g} is outside the allowed range ({lo:g}, '
+                                 f'{hi:g}]', key=name)
+        return number
+    if setting.int_range is not None:
+        lo_i, hi_i = setting.int_range
+        if isinstance(value, bool) or not isinstance(value, int) or not lo_i <= value <= hi_i:
+            raise TyreModelError(f'value {value!r} is not an integer in [{lo_i}, {hi_i}]',
+                                 key=name)
+        return value
+    if name == 'frame_id_template':
+        if not isinstance(value, str):
+            raise TyreModelError(f'value {value!r} is not a string', key=name)
+        try:
+            value.format(wheel='fl')
+        except (KeyError, IndexError, ValueError) as exc:
+            raise TyreModelError(f'value {value!r} is not a template with only {{wheel}} '
+                                 f'({exc!r})', key=name) from None
+    if name == 'wheels':
+        wheels = list(value)
+        if not wheels or len(set(wheels)) != len(wheels) or not all(wheels):
+            raise TyreModelError(f'value {wheels!r} must be non-empty, unique names',
+                                 key=name)
+    return value
+
+
+def load_tyre_file(path: str) -> Any:
+    """Load a .tir property file with the core loader (imported lazily)."""
+    try:
+        from tyre_ros.core.tir import load_tir
+    except ImportError as exc:  # being written in parallel; report instead of crashing
+        raise TyreModelError(f'the .tir loader is not available ({exc})',
+                             key='magic_formula.tir_file') from None
+    if not Path(path).is_file():
+        raise TyreModelError(f'file {path!r} does not exist', key='magic_formula.tir_file')
+    try:
+        return load_tir(path)
+    except TyreModelError:
+        raise
+    except Exception as exc:  # the loader's own error types: report, do not crash
+        raise TyreModelError(f'cannot load {path!r}: {exc}',
+                             key='magic_formula.tir_file') from None
+
+
+class ModelBuilder:
+    """Builds ``TyreModel`` candidates from parameter values; caches the loaded .tir file."""
+
+    def __init__(self) -> None:
+        self._tyre_path: str | None = None
+        self._tyre: Any = None
+        self._pending: tuple[str, Any] | None = None
+
+    def candidate(self, values: Mapping[str, Any], changed: Iterable[str] = ()) -> TyreModel:
+        """A validated model from ``values``; raises ``TyreModelError`` naming the problem.
+
+        ``changed`` names the parameters being changed: a changed ``magic_formula.tir_file``
+        is (re)loaded even while the brush model is in use, so a bad file is rejected at once.
+        Call ``commit`` when the candidate is accepted.
+        """
+        brush = BrushParams.from_mapping(
+            {name[len(BRUSH_PREFIX):]: as_number(name, value)
+             for name, value in values.items() if name.startswith(BRUSH_PREFIX)},
+            source='brush')
+        kind = check_setting('model', values['model'])
+        path = str(values['magic_formula.tir_file'])
+        tyre = None
+        self._pending = None
+        if path and ('magic_formula.tir_file' in set(changed) or (
+                kind == 'magic_formula' and path != self._tyre_path)):
+            tyre = load_tyre_file(path)
+            self._pending = (path, tyre)
+        elif path and path == self._tyre_path:
+            tyre = self._tyre
+        return TyreModel(kind=kind, brush=brush, tyre=tyre if kind == 'magic_formula' else None)
+
+    def commit(self) -> None:
+        """Remember the .tir file loaded for the accepted candidate."""
+        if self._pending is not None:
+            self._tyre_path, self._tyre = self._pending
+            self._pending = None
+
+
+def parameter_value(param: Parameter) -> Any:
+    """The Python value of an rclpy parameter (arrays as lists)."""
+    value = param.value
+    if isinstance(value, (tuple,)) or type(value).__name__ == 'array':
+        return list(value)
+    return value
+
+
+def rejection_reason(name: str, value: Any, exc: Exception) -> str:
+    """``<parameter> = <value> rejected: <constraint>`` for a ``SetParametersResult``."""
+    detail = getattr(exc, 'reason', None) or str(exc)
+    key = getattr(exc, 'key', None)
+    where = f' ({key})' if key and not name.endswith(str(key)) else ''
+    return f'{name} = {value!r} rejected{where}: {detail}'

@@ -1,0 +1,316 @@
+"""``TyreNode``: wheel states in, tyre forces out (a thin adapter around the pure core).
+
+Per wheel ``<w>`` (relative to the node namespace):
+
+* subscribes ``<w>/speed``, ``<w>/slip``, ``<w>/alpha``, ``<w>/fz`` and optionally
+  ``<w>/camber`` (``std_msgs/Float64``, MODEL.md section 1 units and signs);
+* publishes ``<w>/wrench`` (``geometry_msgs/WrenchStamped``, the force the road applies to
+  the tyre at the contact point, ISO-W) and ``<w>/patch`` (``diagnostic_msgs/DiagnosticArray``
+  with the contact-patch state), plus one status per wheel on ``/diagnostics`` at 1 Hz.
+
+When to compute is decided by ``tyre_ros.core.sync.InputSync`` (the same policy the replay
+tool uses); the maths is ``TyreModel.evaluate``; parameters and their live validation are in
+``ros_params``. Every input enters through ``_on_input`` and every message leaves through
+``_publish``: the recorder (``record.path``) is plugged in at those two places.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Final, Protocol
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.event_handler import QoSRequestedIncompatibleQoSInfo, SubscriptionEventCallbacks
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64
+
+from tyre_ros.core.errors import TyreModelError
+from tyre_ros.core.models import TyreModel
+from tyre_ros.core.sync import ALL_INPUTS, InputSync, Sample
+from tyre_ros.node import ros_params
+from tyre_ros.node.diagnostics import WheelCounters, wheel_status
+from tyre_ros.node.messages import PatchMessage, fill_wrench, new_wrench
+
+NODE_NAME: Final[str] = 'tyre_node'
+DIAGNOSTICS_PERIOD: Final[float] = 1.0  #: s
+#: Output QoS: reliable publishers serve reliable and best-effort subscribers alike.
+OUTPUT_QOS: Final[QoSProfile] = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                                           history=HistoryPolicy.KEEP_LAST)
+
+
+class Recorder(Protocol):
+    """What the node calls to record traffic (see ``open_recorder``)."""
+
+    def on_input(self, topic: str, msg: Any, t_ns: int) -> None: ...
+    def on_output(self, topic: str, msg: Any, t_ns: int) -> None: ...
+    def close(self) -> None: ...
+
+
+class TyreNode(Node):
+    """Tyre forces for several wheels from their speed, slip, slip angle and load."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        values = ros_params.declare_all(self)
+        values = {name: ros_params.parameter_value(self.get_parameter(name))
+                  for name in values}
+        for name, value in list(values.items()):
+            values[name] = ros_params.check_setting(name, value)
+        self._values: dict[str, Any] = values
+        self._builder = ros_params.ModelBuilder()
+        self._model: TyreModel = self._builder.candidate(
+            values, changed=('magic_formula.tir_file',))
+        self._builder.commit()
+
+        self._wheels: list[str] = [str(w) for w in values['wheels']]
+        self._sync = InputSync(self._wheels, values['publish_on'], values['input_timeout'])
+        self._patch_every: int = int(values['patch_decimation'])
+        self._counters = {w: WheelCounters() for w in self._wheels}
+        self._patch_count = dict.fromkeys(self._wheels, 0)
+        self._recorder: Recorder | None = None
+        self._clock = self.get_clock()
+
+        record_path = str(values['record.path'])
+        if record_path:
+            self._recorder = open_recorder(record_path, self)
+
+        qos = QoSProfile(
+            depth=int(values['qos.depth']), history=HistoryPolicy.KEEP_LAST,
+            durability=DurabilityPolicy.VOLATILE,
+            reliability=(ReliabilityPolicy.RELIABLE if values['qos.reliability'] == 'reliable'
+                         else ReliabilityPolicy.BEST_EFFORT))
+        self._input_qos = qos
+        self._wrench_pub: dict[str, Publisher] = {}
+        self._patch_pub: dict[str, Publisher] = {}
+        self._wrench_msg: dict[str, WrenchStamped] = {}
+        self._patch_msg: dict[str, PatchMessage] = {}
+        self._subscriptions_by_input: dict[tuple[str, str], Any] = {}
+        for wheel in self._wheels:
+            frame = self._frame_id(wheel)
+            self._wrench_pub[wheel] = self.create_publisher(
+                WrenchStamped, f'{wheel}/wrench', OUTPUT_QOS)
+            self._patch_pub[wheel] = self.create_publisher(
+                DiagnosticArray, f'{wheel}/patch', OUTPUT_QOS)
+            self._wrench_msg[wheel] = new_wrench(frame)
+            self._patch_msg[wheel] = PatchMessage(
+                f'{self.get_name()}: {wheel} patch', wheel, frame)
+            for name in ALL_INPUTS:
+                self._subscribe(wheel, name, qos)
+        if self._recorder is not None:
+            self._recorder_topics()
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', OUTPUT_QOS)
+        self._diag_msg = DiagnosticArray()
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
+        self._tick_timer = None
+        if values['publish_on'] == 'timer':
+            self._tick_timer = self.create_timer(1.0 / float(values['rate_hz']), self._on_tick)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.get_logger().info(
+            f'serving wheels {", ".join(self._wheels)} with the {self._model_text()} model, '
+            f'publish_on={values["publish_on"]}, inputs {values["qos.reliability"]} '
+            f'depth {values["qos.depth"]}')
+
+    # --- inputs ---------------------------------------------------------------------------
+
+    def _subscribe(self, wheel: str, name: str, qos: QoSProfile) -> None:
+        topic = f'{wheel}/{name}'
+        events = SubscriptionEventCallbacks(
+            incompatible_qos=lambda info, w=wheel, t=topic: self._on_incompatible_qos(
+                w, t, info))
+        sub = self.create_subscription(
+            Float64, topic, lambda msg, w=wheel, n=name: self._on_input(w, n, msg), qos,
+            event_callbacks=events)
+        self._subscriptions_by_input[(wheel, name)] = sub
+
+    def _on_input(self, wheel: str, name: str, msg: Float64) -> None:
+        """The single entry point of every input message."""
+        t_ns = self._clock.now().nanoseconds
+        recorder = self._recorder
+        if recorder is not None:
+            recorder.on_input(self._subscriptions_by_input[(wheel, name)].topic_name, msg,
+                              t_ns)
+        sample = self._sync.feed(wheel, name, msg.data, t_ns)
+        if sample is not None:
+            self._compute((sample,))
+
+    def _on_tick(self) -> None:
+        samples = self._sync.tick(self._clock.now().nanoseconds)
+        if samples:
+            self._compute(samples)
+
+    def _on_incompatible_qos(self, wheel: str, topic: str,
+                             info: QoSRequestedIncompatibleQoSInfo) -> None:
+        self._counters[wheel].incompatible_qos += 1
+        self.get_logger().warning(
+            f'{topic}: a publisher offers an incompatible QoS (policy id '
+            f'{info.last_policy_kind}, {info.total_count} so far); this subscription requests '
+            f'{self._values["qos.reliability"]} - set qos.reliability to best_effort to accept '
+            'every publisher')
+
+    # --- computation and outputs ------------------------------------------------------------
+
+    def _compute(self, samples: tuple[Sample, ...] | list[Sample]) -> None:
+        model = self._model  # one read: a live swap takes effect at the next computation
+        try:
+            result = model.evaluate(
+                vx=[s.speed for s in samples], slip=[s.slip for s in samples],
+                alpha=[s.alpha for s in samples], fz=[s.fz for s in samples],
+                camber=[s.camber for s in samples])
+        except Exception as exc:  # a model must never stop the node
+            for s in samples:
+                c = self._counters[s.wheel]
+                c.computed += 1
+                c.invalid_total += 1
+                c.last_reason = f'model error: {exc}'
+            self.get_logger().error(f'model evaluation failed: {exc}',
+                                    throttle_duration_sec=5.0)
+            return
+        status = result.status.tolist()
+        fx, fy, mz = result.fx.tolist(), result.fy.tolist(), result.mz.tolist()
+        mx, my = result.mx.tolist(), result.my.tolist()
+        patch_every = self._patch_every
+        for i, s in enumerate(samples):
+            wheel = s.wheel
+            counters = self._counters[wheel]
+            counters.computed += 1
+            code = status[i]
+            if code:
+                counters.count_invalid(code)
+                continue
+            fz = s.fz if s.fz > 0.0 else 0.0
+            msg = fill_wrench(self._wrench_msg[wheel], s.t_ns, fx[i], fy[i], fz, mx[i], my[i],
+                              mz[i])
+            self._publish(self._wrench_pub[wheel], msg, s.t_ns)
+            counters.published += 1
+            if patch_every:
+                n = self._patch_count[wheel] + 1
+                self._patch_count[wheel] = n
+                if n % patch_every == 0:
+                    patch = self._patch_msg[wheel].fill(s.t_ns, result.patch_columns(), i,
+                                                        model.kind)
+                    self._publish(self._patch_pub[wheel], patch, s.t_ns)
+
+    def _publish(self, publisher: Publisher, msg: Any, t_ns: int) -> None:
+        """The single exit point of every published message."""
+        publisher.publish(msg)
+        recorder = self._recorder
+        if recorder is not None:
+            recorder.on_output(publisher.topic_name, msg, t_ns)
+
+    def _publish_diagnostics(self) -> None:
+        t_ns = self._clock.now().nanoseconds
+        model = self._model_text()
+        statuses = []
+        for wheel in self._wheels:
+            w = self._sync.wheels[wheel]
+            statuses.append(wheel_status(
+                f'{self.get_name()}: {wheel}', wheel, self._counters[wheel],
+                self._sync.freshness(wheel, t_ns), w.received, DIAGNOSTICS_PERIOD, model,
+                w.withheld_stale))
+        msg = self._diag_msg
+        msg.header.stamp.sec = t_ns // 1_000_000_000
+        msg.header.stamp.nanosec = t_ns % 1_000_000_000
+        msg.status = statuses
+        self._publish(self._diag_pub, msg, t_ns)
+
+    # --- parameters -------------------------------------------------------------------------
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Validate a change by building a whole candidate model; swap it in if valid."""
+        values = dict(self._values)
+        changed = []
+        for param in params:
+            value = ros_params.parameter_value(param)
+            try:
+                if param.type_ == Parameter.Type.NOT_SET:
+                    raise TyreModelError('a tyre_node parameter cannot be unset',
+                                         key=param.name)
+                if param.name.startswith(ros_params.BRUSH_PREFIX):
+                    spec = ros_params.BRUSH_SCHEMA_BY_ROS_NAME.get(param.name)
+                    if spec is None:
+                        raise TyreModelError('unknown brush parameter', key=param.name)
+                    value = spec.check(ros_params.as_number(param.name, value))
+                else:
+                    value = ros_params.check_setting(param.name, value)
+            except TyreModelError as exc:
+                return self._reject(param.name, param.value, exc)
+            values[param.name] = value
+            changed.append(param.name)
+        model = None
+        if any(n.startswith(ros_params.BRUSH_PREFIX) or n in ros_params.MODEL_SETTINGS
+               for n in changed):
+            try:
+                model = self._builder.candidate(values, changed)
+            except TyreModelError as exc:
+                culprit = next((p for p in params if exc.key and p.name.endswith(exc.key)),
+                               params[0])
+                return self._reject(culprit.name, culprit.value, exc)
+        # accepted: everything below is plain assignment
+        self._values = values
+        if model is not None:
+            self._builder.commit()
+            self._model = model
+        if 'input_timeout' in changed:
+            self._sync.input_timeout = float(values['input_timeout'])
+        if 'patch_decimation' in changed:
+            self._patch_every = int(values['patch_decimation'])
+        if 'frame_id_template' in changed:
+            for wheel in self._wheels:
+                frame = self._frame_id(wheel)
+                self._wrench_msg[wheel].header.frame_id = frame
+                self._patch_msg[wheel].set_frame_id(frame)
+        self.get_logger().info('parameters set: ' + ', '.join(
+            f'{p.name}={p.value!r}' for p in params))
+        return SetParametersResult(successful=True)
+
+    def _reject(self, name: str, value: Any, exc: Exception) -> SetParametersResult:
+        reason = ros_params.rejection_reason(name, value, exc)
+        self.get_logger().warning(reason)
+        return SetParametersResult(successful=False, reason=reason)
+
+    # --- helpers ----------------------------------------------------------------------------
+
+    @property
+    def model(self) -> TyreModel:
+        """The tyre model in use."""
+        return self._model
+
+    @property
+    def sync(self) -> InputSync:
+        """The input-alignment state machine."""
+        return self._sync
+
+    def _frame_id(self, wheel: str) -> str:
+        return str(self._values['frame_id_template']).format(wheel=wheel)
+
+    def _model_text(self) -> str:
+        if self._model.kind == 'magic_formula':
+            return f'magic_formula ({self._values["magic_formula.tir_file"]})'
+        return self._model.kind
+
+    def _recorder_topics(self) -> None:
+        assert self._recorder is not None
+        add = getattr(self._recorder, 'add_topics', None)
+        if add is not None:
+            add(self)
+
+    def close(self) -> None:
+        """Flush and close the recorder (if any)."""
+        recorder, self._recorder = self._recorder, None
+        if recorder is not None:
+            recorder.close()
+
+
+def open_recorder(path: str, node: Node) -> Recorder | None:
+    """The recorder for ``record.path``; ``None`` (with a warning) when recording is missing."""
+    try:
+        from tyre_ros.bag.writer import BagWriter  # noqa: F401  (written in parallel)
+    except ImportError as exc:
+        node.get_logger().warning(
+            f'record.path={path!r} ignored: tyre_ros.bag.writer is not available ({exc})')
+        return None
+    return None
