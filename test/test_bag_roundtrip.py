@@ -233,3 +233,39 @@ def test_sigkill_keeps_flushed_chunks(tmp_path: Path) -> None:
                   .extract(m.data) for m in bag.messages()]
     assert len(values) >= flushed
     assert values == [float(i) for i in range(len(values))]
+
+
+def test_time_based_flush_is_readable_while_open(tmp_path: Path) -> None:
+    writer = BagWriter(tmp_path / 'live', flush_interval_s=0.1)
+    writer.add_topic('/f', 'std_msgs/msg/Float64')
+    for i in range(5):
+        writer.write('/f', serialize_message(Float64(data=float(i))), 100 + i)
+    deadline = time.monotonic() + 5
+    count = 0
+    while count < 5 and time.monotonic() < deadline:
+        time.sleep(0.05)
+        with open_bag(tmp_path / 'live') as bag:
+            count = bag.message_count
+            assert bag.truncated
+    writer.close()
+    assert count == 5
+
+
+def test_full_queue_drops_instead_of_blocking(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+                                               ) -> None:
+    writer = BagWriter(tmp_path / 'slow', max_queue_bytes=240)
+    writer.add_topic('/f', 'std_msgs/msg/Float64')
+    original = writer._write_one
+
+    def slow(*args: object) -> None:
+        time.sleep(0.02)
+        original(*args)  # type: ignore[arg-type]
+    monkeypatch.setattr(writer, '_write_one', slow)
+    payload = serialize_message(Float64(data=1.0))
+    t = time.perf_counter()
+    accepted = sum(writer.write('/f', payload, 1 + i) for i in range(200))
+    assert time.perf_counter() - t < 0.5  # never waited for the disk
+    writer.close()
+    assert writer.dropped == 200 - accepted > 0
+    with open_bag(tmp_path / 'slow') as bag:
+        assert bag.message_count == accepted == writer.written

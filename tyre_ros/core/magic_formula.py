@@ -39,7 +39,7 @@ EPSILON: Final[float] = 1e-6
 #: Batches up to this size use the pure-Python ``math`` back end.
 SCALAR_PATH_MAX: Final[int] = 8
 #: Batches are evaluated in chunks of this many samples (keeps temporaries in cache).
-CHUNK: Final[int] = 16384
+CHUNK: Final[int] = 4096
 
 RANGE_MODES: Final[tuple[str, ...]] = ('flag', 'clip')
 
@@ -529,8 +529,9 @@ def evaluate_mf(tyre: TirTyre, vx: npt.ArrayLike = 0.0, slip: npt.ArrayLike = 0.
         size = math.prod(shape)
         if size > SCALAR_PATH_MAX:
             return _evaluate_np(core_np, lim, arrays, shape, low_speed, range_mode)
-        lists = [(a if a.shape == shape else np.broadcast_to(a, shape)).ravel().tolist()
-                 for a in arrays]
+        lists = [a.reshape(-1).tolist() if a.shape == shape else
+                 [float(a.reshape(-1)[0])] * size if a.size == 1 else
+                 np.broadcast_to(a, shape).reshape(-1).tolist() for a in arrays]
     try:
         return _evaluate_py(core_py, lim, lists, shape, low_speed, range_mode)
     except (ArithmeticError, ValueError):
@@ -610,55 +611,71 @@ def _evaluate_py(core: Core, lim: dict[str, float], lists: list[list[float]],
 def _evaluate_np(core: Core, lim: dict[str, float], arrays: list[FloatArray],
                  shape: tuple[int, ...], low_speed: bool, range_mode: str) -> MFResult:
     size = math.prod(shape)
-    flat = [np.broadcast_to(a, shape).reshape(size) for a in arrays]
+    # uniform inputs (size 1) stay Python floats: their terms cost one scalar op, not n
+    flat: list[Num] = [float(a.reshape(-1)[0]) if a.size == 1 else
+                       np.broadcast_to(a, shape).reshape(size) for a in arrays]
     out = np.empty((_N_OUT, size), dtype=np.float64)
     status = np.zeros(size, dtype=np.uint8)
     oor = np.zeros(size, dtype=np.bool_)
     clipped = np.zeros(size, dtype=np.bool_)
     for start in range(0, size, CHUNK):
         sl = slice(start, min(start + CHUNK, size))
-        _chunk_np(core, lim, [a[sl] for a in flat], low_speed, range_mode, out[:, sl],
-                  status[sl], oor[sl], clipped[sl])
+        chunk = [a if type(a) is float else a[sl] for a in flat]
+        _chunk_np(core, lim, chunk, low_speed, range_mode, out[:, sl], status[sl], oor[sl],
+                  clipped[sl])
     cols = [c.reshape(shape) for c in out]
     return MFResult(*cols, status=status.reshape(shape), out_of_range=oor.reshape(shape),
                     clipped=clipped.reshape(shape))
 
 
-def _chunk_np(core: Core, lim: dict[str, float], arrays: list[FloatArray], low_speed: bool,
+def _chunk_np(core: Core, lim: dict[str, float], arrays: list[Num], low_speed: bool,
               range_mode: str, out: FloatArray, status: npt.NDArray[np.uint8],
               oor: npt.NDArray[np.bool_], clipped: npt.NDArray[np.bool_]) -> None:
+    n = out.shape[1]
     vx, slip, alpha, fz, camber, press = arrays
     check_p = lim['NOMPRES'] > 0.0
-    with np.errstate(invalid='ignore'):
-        stacked = np.stack(arrays)
-        isnan = np.isnan(stacked).any(axis=0)
-        isinf = np.isinf(stacked).any(axis=0)
-        bad_slip = slip < SLIP_LOCKED
-        bad_alpha = np.abs(alpha) >= ALPHA_LIMIT
-        bad_p = (press <= 0.0) if check_p else np.zeros_like(isnan)
-    code = np.select([isnan, isinf, bad_slip, bad_alpha, bad_p],
-                     [int(Status.NAN_INPUT), int(Status.INF_INPUT),
-                      int(Status.SLIP_BELOW_LOCKED), int(Status.ALPHA_OUT_OF_RANGE),
-                      int(Status.OUT_OF_RANGE)], 0).astype(np.uint8)
-    bad = code != 0
-    anybad = bool(bad.any())
+    # -- invalid inputs (cheap test first: a NaN or inf anywhere makes the sum non-finite)
+    with np.errstate(invalid='ignore', over='ignore'):
+        total = vx + slip + alpha + fz + camber + press
+        anybad = (not bool(np.isfinite(total).all()) or bool(np.any(slip < SLIP_LOCKED))
+                  or bool(np.any(np.abs(alpha) >= ALPHA_LIMIT))
+                  or (check_p and bool(np.any(press <= 0.0))))
+    bad: Num = False
     if anybad:
-        vx = np.where(bad, 0.0, vx)
-        slip = np.where(bad, 0.0, slip)
-        alpha = np.where(bad, 0.0, alpha)
-        fz = np.where(bad, 0.0, fz)
-        camber = np.where(bad, 0.0, camber)
-        press = np.where(bad, lim['NOMPRES'] if check_p else 1.0, press)
+        full = [np.broadcast_to(np.asarray(a, dtype=np.float64), (n,)) for a in arrays]
+        with np.errstate(invalid='ignore'):
+            stacked = np.stack(full)
+            cond = [np.isnan(stacked).any(axis=0), np.isinf(stacked).any(axis=0),
+                    full[1] < SLIP_LOCKED, np.abs(full[2]) >= ALPHA_LIMIT,
+                    (full[5] <= 0.0) if check_p else np.zeros(n, dtype=np.bool_)]
+        code = np.select(cond, [int(Status.NAN_INPUT), int(Status.INF_INPUT),
+                                int(Status.SLIP_BELOW_LOCKED), int(Status.ALPHA_OUT_OF_RANGE),
+                                int(Status.OUT_OF_RANGE)], 0).astype(np.uint8)
+        bad = code != 0
+        vx = np.where(bad, 0.0, full[0])
+        slip = np.where(bad, 0.0, full[1])
+        alpha = np.where(bad, 0.0, full[2])
+        fz = np.where(bad, 0.0, full[3])
+        camber = np.where(bad, 0.0, full[4])
+        press = np.where(bad, lim['NOMPRES'] if check_p else 1.0, full[5])
     if not check_p:
-        press = np.ones_like(vx)
+        press = 1.0
     airborne = fz <= 0.0
-    out_r = ((slip < lim['KPUMIN']) | (slip > lim['KPUMAX']) | (alpha < lim['ALPMIN'])
-             | (alpha > lim['ALPMAX']) | (camber < lim['CAMMIN']) | (camber > lim['CAMMAX'])
-             | (fz < lim['FZMIN']) | (fz > lim['FZMAX']))
-    if check_p:
-        out_r |= (press < lim['PRESMIN']) | (press > lim['PRESMAX'])
-    out_r &= ~airborne & ~bad
-    if range_mode == 'clip' and out_r.any():
+    any_air = bool(np.any(airborne))
+    # -- property-file ranges (absent ranges are infinite and skipped)
+    out_r: Num = False
+    for value, lo, hi in ((slip, 'KPUMIN', 'KPUMAX'), (alpha, 'ALPMIN', 'ALPMAX'),
+                          (camber, 'CAMMIN', 'CAMMAX'), (fz, 'FZMIN', 'FZMAX'),
+                          (press, 'PRESMIN', 'PRESMAX')):
+        if value is press and not check_p:
+            continue
+        if math.isfinite(lim[lo]) and lim[lo] > -math.inf:
+            out_r = out_r | (value < lim[lo])
+        if math.isfinite(lim[hi]):
+            out_r = out_r | (value > lim[hi])
+    out_r = out_r & ~airborne & ~bad if any_air or anybad else out_r
+    any_oor = bool(np.any(out_r))
+    if range_mode == 'clip' and any_oor:
         slip = np.clip(slip, lim['KPUMIN'], lim['KPUMAX'])
         alpha = np.clip(alpha, lim['ALPMIN'], lim['ALPMAX'])
         camber = np.clip(camber, lim['CAMMIN'], lim['CAMMAX'])
@@ -666,32 +683,33 @@ def _chunk_np(core: Core, lim: dict[str, float], arrays: list[FloatArray], low_s
         if check_p:
             press = np.clip(press, lim['PRESMIN'], lim['PRESMAX'])
         clipped[:] = out_r
-    fzc = np.maximum(fz, 0.0)
+    fzc = np.maximum(fz, 0.0) if any_air else fz
     vxlow = lim['VXLOW']
     avx = np.abs(vx)
-    slow = np.zeros_like(out_r)
+    slow: Num = False
+    rs: Num = 1.0
+    kappa, alph = slip, alpha
     if low_speed:
-        low = (avx <= vxlow) & (vxlow > 0.0)
-        if low.any():
-            rs: Num = np.where(low, 0.5 * (1.0 - np.cos(math.pi * vx / vxlow)), 1.0)
+        if vxlow > 0.0 and bool(np.any(avx <= vxlow)):
+            low = avx <= vxlow
+            rs = np.where(low, 0.5 * (1.0 - np.cos(math.pi * vx / vxlow)), 1.0)
             kappa = np.where(low, slip * avx / vxlow, slip)
-        else:
-            rs, kappa = 1.0, slip
-        ssum = avx + np.abs(np.tan(alpha) * vx)
-        alph = np.where(ssum < vxlow, alpha * ssum / vxlow, alpha)
+            ssum = avx + np.abs(np.tan(alpha) * vx)
+            alph = np.where(ssum < vxlow, alpha * ssum / vxlow, alpha)
     else:
-        rs, kappa, alph = 1.0, slip, alpha
         slow = (avx < vxlow) & ~airborne & ~bad
     with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
         res = core(vx, kappa, alph, camber, fzc, press, rs, slip)
     for i, r in enumerate(res):
         out[i] = r
-    if airborne.any():
+    if any_air:
         for i in _FORCE_IDX:
             out[i][airborne] = 0.0
     if anybad:
         out[:, bad] = np.nan
-    status[:] = np.where(bad, code, np.where(slow, np.uint8(Status.SPEED_BELOW_MODEL),
-                                             np.where(out_r, np.uint8(Status.OUT_OF_RANGE),
-                                                      np.uint8(0))))
-    oor[:] = out_r | slow | (code == Status.OUT_OF_RANGE)
+    if anybad or any_oor or bool(np.any(slow)):
+        status[:] = np.where(bad, code if anybad else 0,
+                             np.where(slow, np.uint8(Status.SPEED_BELOW_MODEL),
+                                      np.where(out_r, np.uint8(Status.OUT_OF_RANGE),
+                                               np.uint8(0))))
+        oor[:] = out_r | slow | (bad & (code == Status.OUT_OF_RANGE) if anybad else False)
