@@ -1,7 +1,8 @@
 # ROS 2 parameters for tyre_node (ros2 run tyre_ros tyre_node --ros-args --params-file ...).
 # Units and signs: MODEL.md section 1 (SI, ISO-W axes). Every key is described, with its
 # unit and range, by `ros2 param describe /tyre_node <name>`.
-tyre_node:
+# The key /**/tyre_node matches the node in any namespace (-r __ns:=/car1, launch namespace).
+/**/tyre_node:
   ros__parameters:
     wheels: [fl, fr, rl, rr]
     model: brush                 # brush | magic_formula
@@ -17,6 +18,7 @@ tyre_node:
       tir_file: ''               # .tir property file, used when model is magic_formula
     record:
       path: ''                   # directory for an MCAP recording of the run; empty = off
+    executor: events             # events (EventsExecutor) | single_threaded
     brush:
       unloaded_radius: 0.316     # m
       vertical_stiffness: 250000.0  # N/m

@@ -294,3 +294,20 @@ def test_schema_and_dataclass_agree() -> None:
         assert spec.description and spec.unit
     assert BrushParams(mu_x0=1).mu_x0 == 1.0 and isinstance(BrushParams(mu_x0=1).mu_x0, float)
     assert defaults.with_overrides(['mu_x0=0.7']).mu_x0 == 0.7
+
+
+def test_explicit_paths_and_batch_invariance_of_the_scalar_path() -> None:
+    rng = np.random.default_rng(11)
+    inputs = random_inputs(rng, 300)
+    whole = evaluate_brush(P, **inputs, path='scalar')
+    vector = evaluate_brush(P, **inputs, path='vector')
+    for i in range(0, 300, 7):   # one sample at a time, as the node computes
+        one = evaluate_brush(P, **{k: v[i:i + 1] for k, v in inputs.items()})
+        for name in ('fx', 'fy', 'mz', 'transition_x', 'theta'):
+            assert getattr(one, name)[0] == getattr(whole, name)[i], name   # bit for bit
+    np.testing.assert_allclose(vector.fx, whole.fx, rtol=1e-11, atol=1e-8)
+    empty = evaluate_brush(P, vx=np.zeros(0), slip=np.zeros(0), alpha=np.zeros(0),
+                           fz=np.zeros(0), path='scalar')
+    assert empty.fx.shape == (0,)
+    with pytest.raises(ValueError, match='path'):
+        evaluate_brush(P, vx=1.0, slip=0.0, alpha=0.0, fz=1.0, path='fast')

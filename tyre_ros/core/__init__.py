@@ -13,3 +13,5 @@ __all__ = [
     'Status', 'TyreModelError', 'TyreRosError', 'brush_profile', 'evaluate_brush',
     'regime_text', 'status_text',
 ]
+from .magic_formula import MFResult as MFResult, evaluate_mf as evaluate_mf  # noqa: E402
+from .tir import TirTyre as TirTyre, load_tir as load_tir, parse_tir as parse_tir  # noqa: E402

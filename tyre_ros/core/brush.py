@@ -41,6 +41,8 @@ ArrayLike = npt.ArrayLike
 
 #: Batches up to this size use the scalar path.
 SMALL_BATCH: Final[int] = 8
+#: The implementations ``evaluate_brush`` can be asked for.
+PATHS: Final[tuple[str, ...]] = ('auto', 'scalar', 'vector')
 #: Chunk length of the numpy path: temporaries stay in cache and below glibc's 128 KiB
 #: mmap threshold (larger chunks page-fault on every temporary and run slower).
 CHUNK: Final[int] = 8192
@@ -107,7 +109,7 @@ _FLOAT_FIELDS: Final[tuple[str, ...]] = BrushResult._fields[:-2]  # regime, stat
 
 
 def evaluate_brush(params: BrushParams, *, vx: ArrayLike, slip: ArrayLike, alpha: ArrayLike,
-                   fz: ArrayLike) -> BrushResult:
+                   fz: ArrayLike, path: str = 'auto') -> BrushResult:
     """Evaluate the brush model on broadcastable inputs (units and signs: MODEL.md §1).
 
     Never raises for bad samples: a NaN or infinite input, ``slip < -1``,
@@ -115,11 +117,25 @@ def evaluate_brush(params: BrushParams, *, vx: ArrayLike, slip: ArrayLike, alpha
     which friction or lateral stiffness would not be positive gives NaN outputs and a
     ``status`` naming the problem for that sample only. ``fz <= 0`` gives zero forces and
     regime ``AIRBORNE``.
+
+    ``path`` picks the implementation: ``'auto'`` (scalar for at most ``SMALL_BATCH``
+    samples, numpy otherwise), ``'scalar'`` or ``'vector'``. The two agree to ~1e-12
+    relative but not bit for bit (numpy's SIMD ``tan`` is not libm's), so a replay that
+    must reproduce a node's output exactly asks for the path the node used.
     """
     flat, shape = _flatten((vx, slip, alpha, fz))
     n = flat[0].size
-    if n <= SMALL_BATCH:
+    if path not in PATHS:
+        raise ValueError(f'path {path!r} is not one of {", ".join(PATHS)}')
+    if n and (path == 'scalar' or (path == 'auto' and n <= SMALL_BATCH)):
         return _small_batch(params, flat, shape)
+    return _vector_batch(params, flat, shape)
+
+
+def _vector_batch(params: BrushParams, flat: list[FloatArray],
+                  shape: tuple[int, ...]) -> BrushResult:
+    """The numpy path, chunk by chunk, into preallocated outputs of ``shape``."""
+    n = flat[0].size
     buf = {name: np.empty(n) for name in _FLOAT_FIELDS}
     regime = np.empty(n, dtype=np.int8)
     status = np.empty(n, dtype=np.uint8)

@@ -99,6 +99,18 @@ class MFResult:
         return {name: getattr(self, name) for name in PATCH_FIELDS}
 
 
+def _result(cols: list[FloatArray], status: npt.NDArray[np.uint8],
+            oor: npt.NDArray[np.bool_], clipped: npt.NDArray[np.bool_]) -> MFResult:
+    """Build the frozen result without 19 ``object.__setattr__`` calls (hot path)."""
+    result = object.__new__(MFResult)
+    values: dict[str, Any] = dict(zip(OUTPUT_FIELDS, cols, strict=True))
+    values['status'] = status
+    values['out_of_range'] = oor
+    values['clipped'] = clipped
+    result.__dict__.update(values)
+    return result
+
+
 # -- back ends ------------------------------------------------------------------------------
 
 
@@ -128,14 +140,6 @@ def _py_where(cond: Num, a: Num, b: Num) -> Num:
     return a if cond else b
 
 
-def _np_cos_atan(x: Num) -> Num:
-    return 1.0 / np.sqrt(1.0 + x * x)
-
-
-def _py_cos_atan(x: Num) -> Num:
-    return 1.0 / math.sqrt(1.0 + x * x)
-
-
 @dataclass(frozen=True)
 class _Ops:
     atan: Callable[[Num], Num]
@@ -147,13 +151,12 @@ class _Ops:
     sign1: Callable[[Num], Num]
     minimum: Callable[[Num, Num], Num]
     where: Callable[[Num, Num, Num], Num]
-    cos_atan: Callable[[Num], Num]
 
 
 _NUMPY: Final = _Ops(np.arctan, _np_sin, _np_cos, np.tan, np.sqrt, np.exp, _np_sign1,
-                     np.minimum, np.where, _np_cos_atan)
+                     np.minimum, np.where)
 _MATH: Final = _Ops(math.atan, math.sin, math.cos, math.tan, math.sqrt, math.exp, _py_sign1,
-                    min, _py_where, _py_cos_atan)
+                    min, _py_where)
 
 Core = Callable[[Num, Num, Num, Num, Num, Num, Num, Num], tuple[Num, ...]]
 
@@ -164,8 +167,8 @@ def _build_core(tyre: TirTyre, m: _Ops) -> Core:
     g = p.__getitem__
     mf52 = tyre.mf52
     eps = EPSILON
-    atan, sin, cos, sqrt, exp = m.atan, m.sin, m.cos, m.sqrt, m.exp
-    sign1, minimum, where, cos_atan = m.sign1, m.minimum, m.where, m.cos_atan
+    atan, sin, cos, sqrt, exp, tan = m.atan, m.sin, m.cos, m.sqrt, m.exp, m.tan
+    sign1, minimum, where = m.sign1, m.minimum, m.where
 
     fz0 = g('FNOMIN')
     lfzo = g('LFZO')
@@ -248,6 +251,19 @@ def _build_core(tyre: TirTyre, m: _Ops) -> Core:
     pty1, pty2, lsgal = g('PTY1'), g('PTY2'), g('LSGAL')
     inv_pty2 = 1.0 / (pty2 * fz0p) if pty2 != 0.0 else 0.0
     nan = math.nan
+    # terms whose coefficients are all zero in this file are skipped (exactly the same
+    # result: they add 0 or multiply by 1), e.g. no curvature E, no shifts, no combined slip
+    no_shx = phx1 == 0.0 and phx2 == 0.0
+    no_svx = pvx1 == 0.0 and pvx2 == 0.0
+    no_ex = pex1 == 0.0 and pex2 == 0.0 and pex3 == 0.0
+    no_shy = phy1 == 0.0 and phy2 == 0.0
+    no_svy = pvy1 == 0.0 and pvy2 == 0.0
+    no_ey = pey1 == 0.0 and pey2 == 0.0
+    no_gxa = rcx1 == 0.0
+    no_gyk = rcy1 == 0.0
+    no_svyk = (rvy1 == 0.0 and rvy2 == 0.0 and rvy3 == 0.0) or rvy5 == 0.0 or rvy6 == 0.0
+    no_et = qez1 == 0.0 and qez2 == 0.0 and qez3 == 0.0
+    no_s = ssz1 == 0.0 and ssz2 == 0.0 and ssz3 == 0.0 and ssz4 == 0.0
 
     def core(vx: Num, kappa: Num, alpha: Num, gamma: Num, fz: Num, press: Num, rs: Num,
              kappa_in: Num) -> tuple[Num, ...]:
@@ -256,11 +272,12 @@ def _build_core(tyre: TirTyre, m: _Ops) -> Core:
         dfz = (fz - fz0p) / fz0p
         dpi = (press - pi0) * inv_pi0 if has_pressure else 0.0 * fz
         dpi2 = dpi * dpi
-        ta = m.tan(alpha)
+        ta = tan(alpha)
         avx = abs(vx)
         sgn_v = sign1(vx)
         alpha_s = ta * sgn_v                 # alpha* = tan(alpha) sgn(Vcx)     (4.E3)
         gamma_s = sin(gamma)                 # gamma* = sin(gamma)              (4.E4)
+        no_camber = type(gamma) is float and gamma == 0.0
         gs2 = gamma_s * gamma_s
         vsy = ta * avx
         vc = sqrt(vx * vx + vsy * vsy)
@@ -280,71 +297,93 @@ def _build_core(tyre: TirTyre, m: _Ops) -> Core:
         kxk = fz * (pkx1 + pkx2 * dfz) * exp(pkx3 * dfz) * ((1.0 + ppx1 * dpi + ppx2 * dpi2)
                                                             * lkx)
         bx = kxk / (cx * dx + eps * sign1(dx))
-        shx = (phx1 + phx2 * dfz) * lhx * rs
-        svx = fz * (pvx1 + pvx2 * dfz) * lvx * lmux_s * rs
-        kx = kappa + shx
-        ex = minimum((pex1 + pex2 * dfz + pex3 * dfz * dfz) * (1.0 - pex4 * sign1(kx)) * lex,
-                     1.0)
+        kx = kappa if no_shx else kappa + (phx1 + phx2 * dfz) * lhx * rs
         bk = bx * kx
-        fx0 = (dx * sin(cx * atan(bk - ex * (bk - atan(bk)))) + svx) * sgn_v
+        if not no_ex:
+            ex = minimum((pex1 + pex2 * dfz + pex3 * dfz * dfz) * (1.0 - pex4 * sign1(kx)) * lex,
+                         1.0)
+            bk = bk - ex * (bk - atan(bk))
+        fx0 = dx * sin(cx * atan(bk))
+        if not no_svx:
+            fx0 = fx0 + fz * (pvx1 + pvx2 * dfz) * lvx * lmux_s * rs
+        fx0 = fx0 * sgn_v
 
         # -- pure lateral slip (4.E19-4.E30)
         pd = 1.0 + ppy2 * dpi
         kya = (pky1 * fz0p * lky) * ((1.0 + ppy1 * dpi) * (1.0 - pky3 * abs(gamma_s))) \
             * sin(pky4 * atan(fz * (1.0 / (fz0p * (pky2 + pky5 * gs2) * pd))))
         kya_p = kya + eps * sign1(kya)                                     # (4.E39)
-        svyg = fz * (pvy3 + pvy4 * dfz) * gamma_s * lkyc * lmuy_s          # (4.E28)
-        shy0 = (phy1 + phy2 * dfz) * lhy
-        if mf52:
-            shy = shy0 + phy3 * gamma_s * lkyc
+        shy0 = 0.0 if no_shy else (phy1 + phy2 * dfz) * lhy
+        svy0 = 0.0 if no_svy else fz * (pvy1 + pvy2 * dfz) * (lvy * lmuy_s)
+        if no_camber:
+            shy = shy0
+            svy = svy0 * rs
         else:
-            kyg0 = fz * (pky6 + pky7 * dfz) * (1.0 + ppy5 * dpi) * lkyc     # (4.E30)
-            shy = shy0 + (kyg0 * gamma_s - svyg) / kya_p                   # (4.E27)
-        svy0 = fz * (pvy1 + pvy2 * dfz) * lvy * lmuy_s
-        svy = (svy0 + svyg) * rs                                           # (4.E29)
+            svyg = fz * (pvy3 + pvy4 * dfz) * (gamma_s * lkyc * lmuy_s)    # (4.E28)
+            if mf52:
+                shy = shy0 + phy3 * gamma_s * lkyc
+            else:
+                kyg0 = fz * (pky6 + pky7 * dfz) * ((1.0 + ppy5 * dpi) * lkyc)   # (4.E30)
+                shy = shy0 + (kyg0 * gamma_s - svyg) / kya_p               # (4.E27)
+            svy = (svy0 + svyg) * rs                                       # (4.E29)
         shy = shy * rs
         ay = alpha_s + shy
         muy0 = (pdy1 + pdy2 * dfz) * ((1.0 + ppy3 * dpi + ppy4 * dpi2) * lmuy_s)
         muy = muy0 * (1.0 - pdy3 * gs2)                                    # (4.E23)
         dy = muy * fz
         pe = pey1 + pey2 * dfz
-        ey = minimum(pe * (1.0 + pey5 * gs2 - (pey3 + pey4 * gamma_s) * sign1(ay)) * ley, 1.0)
         by = kya / (cy * dy + eps * sign1(dy))
         ba = by * ay
-        fy0 = (dy * sin(cy * atan(ba - ey * (ba - atan(ba)))) + svy) * sgn_v
+        if not no_ey:
+            ey = minimum(pe * (1.0 + pey5 * gs2 - (pey3 + pey4 * gamma_s) * sign1(ay)) * ley,
+                         1.0)
+            ba = ba - ey * (ba - atan(ba))
+        fy0 = (dy * sin(cy * atan(ba)) + svy) * sgn_v
 
         # Fy0 at gamma = 0 (for Mz0', 4.E32 / 4.E74); MFeval does not reduce its shifts.
         # With a scalar zero camber and no reduction it equals fy0 exactly.
-        if type(gamma) is float and gamma == 0.0 and type(rs) is float and rs == 1.0:
+        if no_camber and type(rs) is float and rs == 1.0:
             fy0_g0 = fy0
         else:
             kya0 = pky1 * fz0p * (1.0 + ppy1 * dpi) \
                 * sin(pky4 * atan((fz / fz0p) / (pky2 * pd))) * lky
             ay0 = alpha_s + shy0
             dy0 = muy0 * fz
-            ey0 = minimum(pe * (1.0 - pey3 * sign1(ay0)) * ley, 1.0)
             by0 = kya0 / (cy * dy0 + eps * sign1(dy0))
             ba0 = by0 * ay0
-            fy0_g0 = (dy0 * sin(cy * atan(ba0 - ey0 * (ba0 - atan(ba0)))) + svy0) * sgn_v
+            if not no_ey:
+                ey0 = minimum(pe * (1.0 - pey3 * sign1(ay0)) * ley, 1.0)
+                ba0 = ba0 - ey0 * (ba0 - atan(ba0))
+            fy0_g0 = (dy0 * sin(cy * atan(ba0)) + svy0) * sgn_v
 
         # -- combined slip (4.E50-4.E67)
-        bxa = (rbx1 + rbx3 * gs2) * cos_atan(rbx2 * kappa) * lxal
-        exa = minimum(rex1 + rex2 * dfz, 1.0)
-        b0 = bxa * rhx1
-        b1 = bxa * (alpha_s + rhx1)
-        gxa = cos(rcx1 * atan(b1 - exa * (b1 - atan(b1)))) \
-            / cos(rcx1 * atan(b0 - exa * (b0 - atan(b0))))
-        fx = gxa * fx0
+        if no_gxa:
+            fx = fx0
+        else:
+            bxa = (rbx1 + rbx3 * gs2) / sqrt(1.0 + (rbx2 * kappa) ** 2) * lxal    # (4.E54)
+            exa = minimum(rex1 + rex2 * dfz, 1.0)
+            b0 = bxa * rhx1
+            b1 = bxa * (alpha_s + rhx1)
+            gxa = cos(rcx1 * atan(b1 - exa * (b1 - atan(b1)))) \
+                / cos(rcx1 * atan(b0 - exa * (b0 - atan(b0))))
+            fx = gxa * fx0
 
-        dvyk = muy * fz * (rvy1 + rvy2 * dfz + rvy3 * gamma_s) * cos_atan(rvy4 * alpha_s)
-        svyk = dvyk * sin(rvy5 * atan(rvy6 * kappa)) * lvyka * rs          # (4.E66)
-        shyk = rhy1 + rhy2 * dfz
-        eyk = minimum(rey1 + rey2 * dfz, 1.0)
-        byk = (rby1 + rby4 * gs2) * cos_atan(rby2 * (alpha_s - rby3)) * lyka
-        c0 = byk * shyk
-        c1 = byk * (kappa + shyk)
-        gyk = cos(rcy1 * atan(c1 - eyk * (c1 - atan(c1)))) \
-            / cos(rcy1 * atan(c0 - eyk * (c0 - atan(c0))))
+        if no_svyk:
+            svyk = 0.0
+        else:
+            dvyk = muy * fz * (rvy1 + rvy2 * dfz + rvy3 * gamma_s) \
+                / sqrt(1.0 + (rvy4 * alpha_s) ** 2)                        # (4.E67)
+            svyk = dvyk * sin(rvy5 * atan(rvy6 * kappa)) * lvyka * rs      # (4.E66)
+        if no_gyk:
+            gyk = 1.0
+        else:
+            shyk = rhy1 + rhy2 * dfz
+            eyk = minimum(rey1 + rey2 * dfz, 1.0)
+            byk = (rby1 + rby4 * gs2) / sqrt(1.0 + (rby2 * (alpha_s - rby3)) ** 2) * lyka
+            c0 = byk * shyk
+            c1 = byk * (kappa + shyk)
+            gyk = cos(rcy1 * atan(c1 - eyk * (c1 - atan(c1)))) \
+                / cos(rcy1 * atan(c0 - eyk * (c0 - atan(c0))))
         fy = gyk * fy0 + svyk
 
         # -- aligning moment (4.E31-4.E49, 4.E71-4.E78 with Besselink 2010 A54-A60)
@@ -354,11 +393,11 @@ def _build_core(tyre: TirTyre, m: _Ops) -> Core:
             * ((1.0 + qbz4 * gamma + qbz5 * abs(gamma)) * lky / lmuy_s)    # (A58)
         dt = (qdz1 + qdz2 * dfz) * fz * ((1.0 - ppz1 * dpi) * (1.0 + qdz3 * gamma + qdz4 * gamma
                                                                * gamma) * (r0 / fz0p * ltr))
-        et = minimum((qez1 + qez2 * dfz + qez3 * dfz * dfz)
+        et = 0.0 if no_et else minimum((qez1 + qez2 * dfz + qez3 * dfz * dfz)
                      * (1.0 + (qez4 + qez5 * gamma_s) * two_over_pi * atan(bt * qcz1 * alphat)),
                      1.0)                                                  # (4.E44)
         br = qbz9 * lky / lmuy_s + qbz10 * by * cy                         # (4.E45)
-        if type(gamma_s) is float and gamma_s == 0.0:
+        if no_camber:
             drc = (qdz6 + qdz7 * dfz) * lres
         else:
             drc = (qdz6 + qdz7 * dfz) * lres + ((qdz8 + qdz9 * dfz) * (1.0 + ppz2 * dpi)
@@ -366,18 +405,21 @@ def _build_core(tyre: TirTyre, m: _Ops) -> Core:
                 * (gamma_s * lkzc)
         dr = fz * drc * (r0 * lmuy_s) * sgn_v * cos(alpha_s)              # (4.E47)
         ratio2 = (kxk / kya_p) ** 2 * kappa * kappa
-        tr = m.tan(alphar)
-        tt = m.tan(alphat)
+        tr = tan(alphar)
+        tt = tan(alphat)
         alphar_eq = atan(sqrt(tr * tr + ratio2)) * sign1(alphar)           # (A54)
         alphat_eq = atan(sqrt(tt * tt + ratio2)) * sign1(alphat)           # (A55)
-        s_arm = r0 * (ssz1 + ssz2 * (fy / fz0) + (ssz3 + ssz4 * dfz) * gamma) * ls   # (A56)
-        mzr = dr * cos(atan(br * alphar_eq)) * rs                          # (4.E75)
+        s_fx = 0.0 if no_s else \
+            r0 * (ssz1 + ssz2 * (fy / fz0) + (ssz3 + ssz4 * dfz) * gamma) * ls * fx   # (A56)
+        mzr = dr / sqrt(1.0 + (br * alphar_eq) ** 2) * rs                          # (4.E75)
         bte = bt * alphat_eq
-        trail = dt * cos(qcz1 * atan(bte - et * (bte - atan(bte)))) * cos_ap * lfzo * rs
+        if not no_et:
+            bte = bte - et * (bte - atan(bte))
+        trail = dt * cos(qcz1 * atan(bte)) * cos_ap * lfzo * rs
         if mf52:
-            mz = -trail * (fy - svyk) + mzr + s_arm * fx
+            mz = -trail * (fy - svyk) + mzr + s_fx
         else:
-            mz = -trail * (gyk * fy0_g0) + mzr + s_arm * fx                # (4.E71/72)
+            mz = -trail * (gyk * fy0_g0) + mzr + s_fx                      # (4.E71/72)
 
         # -- overturning moment (TNO / Besselink 2010 eq. 49)
         fzm = where(fz < fzmin, fz * (fz * inv_fzmin) ** 2, fz) if fzmin > 0.0 else fz
@@ -407,7 +449,7 @@ def _build_core(tyre: TirTyre, m: _Ops) -> Core:
         k1v = (kappa_in + 1.0) * avx
         red = sin(0.5 * math.pi * k1v / vxlow) if vxlow > 0.0 else 0.0 * k1v
         below = (kappa_in + vxlow) * avx < -vxlow
-        my = where(k1v <= vxlow, where(below, -my, my * red), where(below, -my, my))
+        my = where(below, -my, where(k1v <= vxlow, my * red, my))
         my = where(avx > 0.0, my, 0.0 * my)
 
         # -- effective rolling radius (Besselink 2010 eqs. 1, 7; omega from 2.5)
@@ -522,14 +564,19 @@ def evaluate_mf(tyre: TirTyre, vx: npt.ArrayLike = 0.0, slip: npt.ArrayLike = 0.
         lists = [[float(v)] for v in raw]  # type: ignore[arg-type]
     else:
         try:
-            arrays = [np.asarray(v, dtype=np.float64) for v in raw]
-            shape = np.broadcast_shapes(*(a.shape for a in arrays))
+            arrays = [v if type(v) is np.ndarray and v.dtype == np.float64 else
+                      np.asarray(v, dtype=np.float64) for v in raw]
+            shapes = {a.shape for a in arrays}
+            shapes.discard(())
+            shape = (shapes.pop() if len(shapes) == 1 else
+                     np.broadcast_shapes(*shapes) if shapes else ())
         except (ValueError, TypeError) as exc:
             raise TyreModelError(f'inputs cannot be broadcast together: {exc}') from None
         size = math.prod(shape)
         if size > SCALAR_PATH_MAX:
             return _evaluate_np(core_np, lim, arrays, shape, low_speed, range_mode)
-        lists = [a.reshape(-1).tolist() if a.shape == shape else
+        flat1 = len(shape) == 1
+        lists = [(a.tolist() if flat1 else a.reshape(-1).tolist()) if a.shape == shape else
                  [float(a.reshape(-1)[0])] * size if a.size == 1 else
                  np.broadcast_to(a, shape).reshape(-1).tolist() for a in arrays]
     try:
@@ -545,67 +592,63 @@ def _evaluate_py(core: Core, lim: dict[str, float], lists: list[list[float]],
     check_p = lim['NOMPRES'] > 0.0
     fzmin, fzmax = lim['FZMIN'], lim['FZMAX']
     kmin, kmax, amin, amax = lim['KPUMIN'], lim['KPUMAX'], lim['ALPMIN'], lim['ALPMAX']
-    cmin, cmax, pmin, pmax = lim['CAMMIN'], lim['CAMMAX'], lim['PRESMIN'], lim['PRESMAX']
+    cmin, cmax = lim['CAMMIN'], lim['CAMMAX']
+    pmin, pmax = (lim['PRESMIN'], lim['PRESMAX']) if check_p else (-math.inf, math.inf)
     vxlow = lim['VXLOW']
+    slow_limit = -1.0 if low_speed else vxlow
     clip = range_mode == 'clip'
+    isfinite, alpha_limit = math.isfinite, ALPHA_LIMIT
     rows: list[tuple[float, ...]] = []
-    statuses: list[int] = []
-    oors: list[bool] = []
-    clips: list[bool] = []
+    flags: dict[int, tuple[int, bool, bool]] = {}  # index -> (status, out_of_range, clipped)
     nan_row = (math.nan,) * _N_OUT
-    for vx, slip, alpha, fz, camber, press in zip(*lists):
-        code = _classify_py(vx, slip, alpha, fz, camber, press, check_p)
-        if code:
+    for index, (vx, slip, alpha, fz, camber, press) in enumerate(zip(*lists, strict=True)):
+        if not (isfinite(vx + slip + alpha + fz + camber + press) and slip >= -1.0
+                and -alpha_limit < alpha < alpha_limit and (press > 0.0 or not check_p)):
+            code = _classify_py(vx, slip, alpha, fz, camber, press, check_p)
             rows.append(nan_row)
-            statuses.append(code)
-            oors.append(code == Status.OUT_OF_RANGE)
-            clips.append(False)
+            flags[index] = (code, code == Status.OUT_OF_RANGE, False)
             continue
         if not check_p:
             press = 1.0
         airborne = fz <= 0.0
-        oor = not airborne and (
-            slip < kmin or slip > kmax or alpha < amin or alpha > amax or camber < cmin
-            or camber > cmax or fz < fzmin or fz > fzmax
-            or (check_p and (press < pmin or press > pmax)))
+        oor = not airborne and not (
+            kmin <= slip <= kmax and amin <= alpha <= amax and cmin <= camber <= cmax
+            and fzmin <= fz <= fzmax and pmin <= press <= pmax)
         clipped = False
         if oor and clip:
             slip = min(max(slip, kmin), kmax)
             alpha = min(max(alpha, amin), amax)
             camber = min(max(camber, cmin), cmax)
             fz = min(fz, fzmax)
-            if check_p:
-                press = min(max(press, pmin), pmax)
+            press = min(max(press, pmin), pmax)
             clipped = True
-        fzc = fz if fz > 0.0 else 0.0
         kappa, alph, rs = slip, alpha, 1.0
-        slow = False
         avx = abs(vx)
-        if low_speed:
-            if vxlow > 0.0 and avx <= vxlow:
-                rs = 0.5 * (1.0 - math.cos(math.pi * vx / vxlow))
-                kappa = slip * avx / vxlow
+        if low_speed and avx <= vxlow and vxlow > 0.0:
+            rs = 0.5 * (1.0 - math.cos(math.pi * vx / vxlow))
+            kappa = slip * avx / vxlow
             ssum = avx + abs(math.tan(alpha) * vx)
             if ssum < vxlow:
                 alph = alpha * ssum / vxlow
-        elif avx < vxlow:
-            slow = not airborne
-        out = core(vx, kappa, alph, camber, fzc, press, rs, slip)
+        out = core(vx, kappa, alph, camber, fz if fz > 0.0 else 0.0, press, rs, slip)
         if airborne:
             row = list(out)
             for i in _FORCE_IDX:
                 row[i] = 0.0
             out = tuple(row)
         rows.append(out)
-        statuses.append(int(Status.SPEED_BELOW_MODEL) if slow else
-                        int(Status.OUT_OF_RANGE) if oor else 0)
-        oors.append(oor or slow)
-        clips.append(clipped)
-    table = np.array(rows, dtype=np.float64).T.copy()
+        slow = avx < slow_limit and not airborne
+        if oor or slow:
+            flags[index] = (int(Status.SPEED_BELOW_MODEL) if slow else int(Status.OUT_OF_RANGE),
+                            True, clipped)
+    table = np.array(rows, dtype=np.float64).T
     cols = [c.reshape(shape) for c in table] if shape != (len(rows),) else list(table)
-    return MFResult(*cols, status=np.array(statuses, dtype=np.uint8).reshape(shape),
-                    out_of_range=np.array(oors, dtype=np.bool_).reshape(shape),
-                    clipped=np.array(clips, dtype=np.bool_).reshape(shape))
+    status = np.zeros(len(rows), dtype=np.uint8)
+    oor_a = np.zeros(len(rows), dtype=np.bool_)
+    clp = np.zeros(len(rows), dtype=np.bool_)
+    for index, (code, out_r, was_clipped) in flags.items():
+        status[index], oor_a[index], clp[index] = code, out_r, was_clipped
+    return _result(cols, status.reshape(shape), oor_a.reshape(shape), clp.reshape(shape))
 
 
 def _evaluate_np(core: Core, lim: dict[str, float], arrays: list[FloatArray],
@@ -624,8 +667,7 @@ def _evaluate_np(core: Core, lim: dict[str, float], arrays: list[FloatArray],
         _chunk_np(core, lim, chunk, low_speed, range_mode, out[:, sl], status[sl], oor[sl],
                   clipped[sl])
     cols = [c.reshape(shape) for c in out]
-    return MFResult(*cols, status=status.reshape(shape), out_of_range=oor.reshape(shape),
-                    clipped=clipped.reshape(shape))
+    return _result(cols, status.reshape(shape), oor.reshape(shape), clipped.reshape(shape))
 
 
 def _chunk_np(core: Core, lim: dict[str, float], arrays: list[Num], low_speed: bool,
@@ -673,7 +715,8 @@ def _chunk_np(core: Core, lim: dict[str, float], arrays: list[Num], low_speed: b
             out_r = out_r | (value < lim[lo])
         if math.isfinite(lim[hi]):
             out_r = out_r | (value > lim[hi])
-    out_r = out_r & ~airborne & ~bad if any_air or anybad else out_r
+    valid = np.logical_not(np.logical_or(airborne, bad))
+    out_r = np.logical_and(out_r, valid) if any_air or anybad else out_r
     any_oor = bool(np.any(out_r))
     if range_mode == 'clip' and any_oor:
         slip = np.clip(slip, lim['KPUMIN'], lim['KPUMAX'])
@@ -697,7 +740,7 @@ def _chunk_np(core: Core, lim: dict[str, float], arrays: list[Num], low_speed: b
             ssum = avx + np.abs(np.tan(alpha) * vx)
             alph = np.where(ssum < vxlow, alpha * ssum / vxlow, alpha)
     else:
-        slow = (avx < vxlow) & ~airborne & ~bad
+        slow = np.logical_and(avx < vxlow, np.logical_not(np.logical_or(airborne, bad)))
     with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
         res = core(vx, kappa, alph, camber, fzc, press, rs, slip)
     for i, r in enumerate(res):

@@ -60,10 +60,14 @@ class TyreModel:
 
     def evaluate(self, *, vx: npt.ArrayLike, slip: npt.ArrayLike, alpha: npt.ArrayLike,
                  fz: npt.ArrayLike, camber: npt.ArrayLike = 0.0,
-                 pressure: npt.ArrayLike | None = None) -> ModelResult:
-        """Evaluate on broadcastable inputs (camber and pressure: Magic Formula only)."""
+                 pressure: npt.ArrayLike | None = None, path: str = 'auto') -> ModelResult:
+        """Evaluate on broadcastable inputs (camber and pressure: Magic Formula only).
+
+        ``path`` is passed to ``evaluate_brush`` (``'scalar'`` reproduces, for any batch,
+        what small live batches compute; see there).
+        """
         if self.kind == 'brush':
-            return evaluate_brush(self.brush, vx=vx, slip=slip, alpha=alpha, fz=fz)
+            return evaluate_brush(self.brush, vx=vx, slip=slip, alpha=alpha, fz=fz, path=path)
         from .magic_formula import evaluate_mf
         result: ModelResult = evaluate_mf(self.tyre, vx=vx, slip=slip, alpha=alpha, fz=fz,
                                           camber=camber, pressure=pressure)

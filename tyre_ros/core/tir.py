@@ -275,7 +275,7 @@ def _parse_value(raw: str, *, source: str, line: int, key: str) -> float | str:
 
 def _unit_factor(dim: tuple[int, ...], factors: Mapping[str, float]) -> float:
     result = 1.0
-    for exponent, name in zip(dim, _UNIT_ORDER):
+    for exponent, name in zip(dim, _UNIT_ORDER, strict=True):
         if exponent:
             result *= factors[name] ** exponent
     return result

@@ -43,6 +43,20 @@ def make_executor(kind: str) -> Executor:
     raise ValueError(f'executor {kind!r} is not one of {", ".join(EXECUTORS)}')
 
 
+def spin(executor: Executor) -> None:
+    """Spin until shutdown.
+
+    ``EventsExecutor.spin()`` of rclpy 7.1.6 busy-waits (100 % of a core when idle) and does
+    not return on SIGINT; ``spin_once`` with a timeout in a loop does neither, so it is used
+    for every executor that is not a plain ``Executor``.
+    """
+    if isinstance(executor, SingleThreadedExecutor):
+        executor.spin()
+        return
+    while rclpy.ok():
+        executor.spin_once(timeout_sec=0.25)
+
+
 def _parse(argv: Sequence[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog='tyre_node', description=__doc__.split('\n')[0])
     parser.add_argument('--executor', choices=EXECUTORS, default=None,
@@ -67,7 +81,7 @@ def main(args: Sequence[str] | None = None) -> int:
         executor = make_executor(kind)
         executor.add_node(node)
         node.get_logger().info(f'executor: {type(executor).__name__}')
-        executor.spin()
+        spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

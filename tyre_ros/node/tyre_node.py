@@ -25,6 +25,7 @@ from rclpy.event_handler import QoSRequestedIncompatibleQoSInfo, SubscriptionEve
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
+from rclpy.serialization import serialize_message
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64
 
@@ -45,6 +46,7 @@ OUTPUT_QOS: Final[QoSProfile] = QoSProfile(depth=10, reliability=ReliabilityPoli
 class Recorder(Protocol):
     """What the node calls to record traffic (see ``open_recorder``)."""
 
+    def add_topic(self, topic: str, msg_type: str, qos: QoSProfile) -> None: ...
     def on_input(self, topic: str, msg: Any, t_ns: int) -> None: ...
     def on_output(self, topic: str, msg: Any, t_ns: int) -> None: ...
     def close(self) -> None: ...
@@ -100,9 +102,9 @@ class TyreNode(Node):
                 f'{self.get_name()}: {wheel} patch', wheel, frame)
             for name in ALL_INPUTS:
                 self._subscribe(wheel, name, qos)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', OUTPUT_QOS)
         if self._recorder is not None:
             self._recorder_topics()
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', OUTPUT_QOS)
         self._diag_msg = DiagnosticArray()
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
         self._tick_timer = None
@@ -237,7 +239,7 @@ class TyreNode(Node):
                 else:
                     value = ros_params.check_setting(param.name, value)
             except TyreModelError as exc:
-                return self._reject(param.name, param.value, exc)
+                return self._reject(params, param.name, param.value, exc)
             values[param.name] = value
             changed.append(param.name)
         model = None
@@ -248,7 +250,7 @@ class TyreNode(Node):
             except TyreModelError as exc:
                 culprit = next((p for p in params if exc.key and p.name.endswith(exc.key)),
                                params[0])
-                return self._reject(culprit.name, culprit.value, exc)
+                return self._reject(params, culprit.name, culprit.value, exc)
         # accepted: everything below is plain assignment
         self._values = values
         if model is not None:
@@ -267,7 +269,15 @@ class TyreNode(Node):
             f'{p.name}={p.value!r}' for p in params))
         return SetParametersResult(successful=True)
 
-    def _reject(self, name: str, value: Any, exc: Exception) -> SetParametersResult:
+    def _reject(self, params: list[Parameter], name: str, value: Any,
+                exc: Exception) -> SetParametersResult:
+        # rclpy has already set the type of a dynamically typed descriptor to the rejected
+        # value's type; put back the type of the value that stays
+        for param in params:
+            if self.has_parameter(param.name):
+                descriptor = self.describe_parameter(param.name)
+                if descriptor.dynamic_typing:
+                    descriptor.type = self.get_parameter(param.name).type_.value
         reason = ros_params.rejection_reason(name, value, exc)
         self.get_logger().warning(reason)
         return SetParametersResult(successful=False, reason=reason)
@@ -293,10 +303,15 @@ class TyreNode(Node):
         return self._model.kind
 
     def _recorder_topics(self) -> None:
-        assert self._recorder is not None
-        add = getattr(self._recorder, 'add_topics', None)
-        if add is not None:
-            add(self)
+        recorder = self._recorder
+        assert recorder is not None
+        for sub in self._subscriptions_by_input.values():
+            recorder.add_topic(sub.topic_name, 'std_msgs/msg/Float64', self._input_qos)
+        for pub in self._wrench_pub.values():
+            recorder.add_topic(pub.topic_name, 'geometry_msgs/msg/WrenchStamped', OUTPUT_QOS)
+        for pub in [*self._patch_pub.values(), self._diag_pub]:
+            recorder.add_topic(pub.topic_name, 'diagnostic_msgs/msg/DiagnosticArray',
+                               OUTPUT_QOS)
 
     def close(self) -> None:
         """Flush and close the recorder (if any)."""
@@ -305,12 +320,36 @@ class TyreNode(Node):
             recorder.close()
 
 
-def open_recorder(path: str, node: Node) -> Recorder | None:
+class BagRecorder:
+    """Records through ``tyre_ros.bag.writer.BagWriter``: CDR bytes, receive time as log time."""
+
+    def __init__(self, path: str) -> None:
+        from tyre_ros.bag.writer import BagWriter
+        self._writer = BagWriter(path)
+        self.path = path
+
+    def add_topic(self, topic: str, msg_type: str, qos: QoSProfile) -> None:
+        from tyre_ros.bag.qos import QosProfile
+        reliability = ('reliable' if qos.reliability == ReliabilityPolicy.RELIABLE
+                       else 'best_effort')
+        self._writer.add_topic(topic, msg_type, QosProfile(depth=qos.depth,
+                                                           reliability=reliability))
+
+    def on_input(self, topic: str, msg: Any, t_ns: int) -> None:
+        self._writer.write(topic, serialize_message(msg), t_ns)
+
+    def on_output(self, topic: str, msg: Any, t_ns: int) -> None:
+        self._writer.write(topic, serialize_message(msg), t_ns)
+
+    def close(self) -> None:
+        self._writer.close()
+
+
+def open_recorder(path: str, node: Node) -> BagRecorder | None:
     """The recorder for ``record.path``; ``None`` (with a warning) when recording is missing."""
     try:
-        from tyre_ros.bag.writer import BagWriter  # noqa: F401  (written in parallel)
+        return BagRecorder(path)
     except ImportError as exc:
         node.get_logger().warning(
             f'record.path={path!r} ignored: tyre_ros.bag.writer is not available ({exc})')
         return None
-    return None

@@ -1,0 +1,184 @@
+"""Helpers for the tyre_node tests (no tests here): the node as a child process, a tester.
+
+The node runs from its console script with the shipped params file, in its own namespace;
+the tester is an rclpy node in its own context. Every wait is bounded and waits for a
+condition (discovery: matched counts; data: messages received), never a blind sleep.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64
+
+REPO = Path(__file__).resolve().parents[1]
+PARAMS = REPO / 'config' / 'tyre_node.yaml'
+NODE_EXE = Path(sys.prefix) / 'bin' / 'tyre_node'
+INPUTS = ('speed', 'slip', 'alpha', 'fz')
+WHEELS = ('fl', 'fr', 'rl', 'rr')
+RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
+                      history=HistoryPolicy.KEEP_LAST)
+BEST_EFFORT = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT,
+                         history=HistoryPolicy.KEEP_LAST)
+
+
+class NodeProcess:
+    """``tyre_node`` started from its console script; always stopped by ``stop``/``kill``."""
+
+    def __init__(self, workdir: Path, namespace: str, extra: Sequence[str] = (),
+                 params_file: Path = PARAMS, args: Sequence[str] = ()) -> None:
+        if not NODE_EXE.exists():
+            pytest.skip(f'{NODE_EXE} missing: pip install --no-deps --no-build-isolation -e .')
+        self.namespace = namespace
+        self.stdout_path = workdir / f'{namespace.strip("/")}.stdout'
+        self.stderr_path = workdir / f'{namespace.strip("/")}.stderr'
+        cmd = [str(NODE_EXE), *args, '--ros-args', '--params-file', str(params_file),
+               '-r', f'__ns:={namespace}', *extra]
+        env = dict(os.environ, PYTHONUNBUFFERED='1', RCUTILS_LOGGING_BUFFERED_STREAM='0')
+        with open(self.stdout_path, 'wb') as out, open(self.stderr_path, 'wb') as err:
+            self.proc = subprocess.Popen(cmd, stdout=out, stderr=err, env=env, cwd=REPO)
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 15.0) -> int:
+        """Send ``sig`` and wait; kill after ``timeout``. Returns the exit code."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        return self.proc.returncode
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(5)
+
+    def stderr(self) -> str:
+        return self.stderr_path.read_text(errors='replace')
+
+    def stdout(self) -> str:
+        return self.stdout_path.read_text(errors='replace')
+
+
+class Tester:
+    """An rclpy node in its own context that talks to the node under test."""
+
+    __test__ = False
+
+    def __init__(self, name: str = 'tester') -> None:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = Node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.wrenches: dict[str, list[WrenchStamped]] = defaultdict(list)
+        self.patches: dict[str, list[DiagnosticArray]] = defaultdict(list)
+        self.diagnostics: list[DiagnosticArray] = []
+        self.pubs: dict[tuple[str, str], Any] = {}
+        self.subs: list[Any] = []
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float = 10.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while True:
+            if predicate():
+                return True
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def spin_for(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def publishers(self, ns: str, wheels: Iterable[str], qos: QoSProfile = RELIABLE,
+                   inputs: Iterable[str] = INPUTS) -> None:
+        for wheel in wheels:
+            for name in inputs:
+                self.pubs[(wheel, name)] = self.node.create_publisher(
+                    Float64, f'{ns}/{wheel}/{name}', qos)
+
+    def listen(self, ns: str, wheels: Iterable[str], diagnostics: bool = False) -> None:
+        for wheel in wheels:
+            self.subs.append(self.node.create_subscription(
+                WrenchStamped, f'{ns}/{wheel}/wrench',
+                lambda m, w=wheel: self.wrenches[w].append(m), RELIABLE))
+            self.subs.append(self.node.create_subscription(
+                DiagnosticArray, f'{ns}/{wheel}/patch',
+                lambda m, w=wheel: self.patches[w].append(m), RELIABLE))
+        if diagnostics:
+            self.subs.append(self.node.create_subscription(
+                DiagnosticArray, '/diagnostics', self.diagnostics.append, RELIABLE))
+
+    def wait_discovery(self, timeout: float = 20.0) -> None:
+        """Every input publisher and every subscription matched."""
+        ok = self.spin_until(lambda: all(p.get_subscription_count() > 0
+                                         for p in self.pubs.values())
+                             and all(s.get_publisher_count() > 0 for s in self.subs
+                                     if 'diagnostics' not in s.topic_name), timeout)
+        assert ok, 'discovery of tyre_node did not complete'
+
+    def warm_up(self, wheels: Iterable[str], timeout: float = 20.0) -> None:
+        """Resend one valid tick until every wheel answers (best-effort links need the
+        subscriber side to have matched too), then forget those wrenches."""
+        wheels = list(wheels)
+        deadline = time.monotonic() + timeout
+        while not all(self.wrenches[w] for w in wheels):
+            assert time.monotonic() < deadline, f'no wrench for {wheels} during warm-up'
+            for w in wheels:
+                if not self.wrenches[w]:
+                    self.send(w, inputs_for(0, 0))
+            self.spin_until(lambda: all(self.wrenches[w] for w in wheels), 0.3)
+        self.spin_for(0.05)
+        for w in wheels:
+            self.wrenches[w].clear()
+            self.patches[w].clear()
+
+    def send(self, wheel: str, values: dict[str, float]) -> None:
+        for name, value in values.items():
+            self.pubs[(wheel, name)].publish(Float64(data=float(value)))
+
+    def wheel_diagnostics(self, node_name: str, wheel: str) -> list[Any]:
+        return [s for arr in self.diagnostics for s in arr.status
+                if s.name == f'{node_name}: {wheel}']
+
+    def latest_level(self, wheel: str, node_name: str = 'tyre_node') -> int | None:
+        statuses = self.wheel_diagnostics(node_name, wheel)
+        return statuses[-1].level if statuses else None
+
+
+def kv(status: Any) -> dict[str, str]:
+    return {v.key: v.value for v in status.values}
+
+
+def stamp_ns(msg: Any) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def inputs_for(tick: int, wheel_index: int) -> dict[str, float]:
+    """Distinct, valid inputs per tick and wheel (partial sliding, combined slip)."""
+    return {'speed': 10.0 + 0.5 * tick + wheel_index, 'slip': -0.1 + 0.013 * tick,
+            'alpha': 0.08 - 0.007 * tick + 0.01 * wheel_index,
+            'fz': 3000.0 + 111.0 * tick + 250.0 * wheel_index}

@@ -1,0 +1,87 @@
+"""Fast CDR encoding of the messages the replay tool writes, byte-identical to rclpy's
+``serialize_message`` (little-endian XCDR1 as ROS 2 uses it; the tests compare the bytes).
+
+``wrench_stamped_batch`` encodes many ``geometry_msgs/msg/WrenchStamped`` of one frame id in
+one numpy pass (the layout is fixed once the frame id is); ``diagnostic_array`` encodes one
+``diagnostic_msgs/msg/DiagnosticArray`` with ``struct``.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+#: CDR little-endian encapsulation header
+CDR_LE = b'\x00\x01\x00\x00'
+_NS = 1_000_000_000
+
+
+def _pad(offset: int, align: int) -> int:
+    return (-offset) % align
+
+
+def wrench_stamped_batch(t_ns: npt.ArrayLike, frame_id: str,
+                         values: Sequence[npt.ArrayLike]) -> list[bytes]:
+    """Serialized WrenchStamped messages: stamps [ns], one frame id, and the six columns
+    force x, y, z, torque x, y, z."""
+    stamps = np.asarray(t_ns, dtype=np.int64)
+    frame = frame_id.encode('utf-8') + b'\x00'
+    head = 12 + len(frame)              # sec, nanosec, string length, string (body offsets)
+    pad = _pad(head, 8)
+    dtype = np.dtype([('encap', 'V4'), ('sec', '<i4'), ('nanosec', '<u4'), ('len', '<u4'),
+                      ('frame', f'V{len(frame)}'), ('pad', f'V{pad}') if pad else ('pad', 'V0'),
+                      ('f', '<f8', (6,))], align=False)
+    out = np.zeros(stamps.size, dtype=dtype)
+    out['encap'] = np.frombuffer(CDR_LE, dtype='V4')[0]
+    out['sec'] = stamps // _NS
+    out['nanosec'] = stamps % _NS
+    out['len'] = len(frame)
+    out['frame'] = np.frombuffer(frame, dtype=f'V{len(frame)}')[0]
+    for k, column in enumerate(values):
+        out['f'][:, k] = np.asarray(column, dtype=np.float64)
+    raw = out.tobytes()
+    size = dtype.itemsize
+    return [raw[i:i + size] for i in range(0, len(raw), size)]
+
+
+class _Writer:
+    __slots__ = ('buf',)
+
+    def __init__(self) -> None:
+        self.buf = bytearray()
+
+    def align(self, n: int) -> None:
+        self.buf.extend(b'\x00' * _pad(len(self.buf), n))
+
+    def u32(self, value: int) -> None:
+        self.align(4)
+        self.buf.extend(struct.pack('<I', value))
+
+    def string(self, text: str) -> None:
+        data = text.encode('utf-8') + b'\x00'
+        self.u32(len(data))
+        self.buf.extend(data)
+
+
+def diagnostic_array(t_ns: int, frame_id: str,
+                     statuses: Sequence[tuple[int, str, str, str, Sequence[tuple[str, str]]]]
+                     ) -> bytes:
+    """A serialized DiagnosticArray; each status is (level, name, message, hardware_id,
+    [(key, value), ...])."""
+    w = _Writer()
+    w.buf.extend(struct.pack('<iI', t_ns // _NS, t_ns % _NS))
+    w.string(frame_id)
+    w.u32(len(statuses))
+    for level, name, message, hardware_id, values in statuses:
+        w.buf.append(level & 0xFF)
+        w.string(name)
+        w.string(message)
+        w.string(hardware_id)
+        w.u32(len(values))
+        for key, value in values:
+            w.string(key)
+            w.string(value)
+    return CDR_LE + bytes(w.buf)

@@ -1,0 +1,228 @@
+"""The replay engine: recorded inputs through ``InputSync`` and ``TyreModel``, as live.
+
+The node's parameters are those it recorded on ``/parameter_events`` (a full snapshot when
+recording starts, then every accepted change, in the order the node applied them), with the
+tool's overrides on top; without recorded parameters, the node's defaults and the overrides.
+Each live change opens a new *segment* whose samples are evaluated with that segment's model.
+``exact=True`` evaluates through the path the node used for its small live batches
+(``path='scalar'``), so a replay of a node's recording with the same parameters gives the
+same float64 values; ``exact=False`` uses the numpy path (~1e-12 relative difference).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from tyre_ros.bag import Bag
+from tyre_ros.bag.errors import BagError
+from tyre_ros.core.models import ModelResult, TyreModel
+from tyre_ros.core.sync import InputSync
+from tyre_ros.replay.inputs import Layout, collect
+
+PARAMETER_EVENTS = '/parameter_events'
+INPUT_COLUMNS = ('speed', 'slip', 'alpha', 'fz', 'camber')
+
+
+@dataclass
+class Segment:
+    """A stretch of the run with one parameter set."""
+
+    index: int
+    t_ns: int | None             #: when it began (None: from the start)
+    values: dict[str, Any]       #: node parameter values
+    model: TyreModel
+    changed: tuple[str, ...] = ()
+
+
+@dataclass
+class WheelReplay:
+    """One wheel's computations: when, from which inputs, in which segment, and results."""
+
+    wheel: str
+    t_ns: npt.NDArray[np.int64]
+    inputs: dict[str, npt.NDArray[np.float64]]
+    segment: npt.NDArray[np.int32]
+    results: list[tuple[npt.NDArray[np.intp], ModelResult]] = field(default_factory=list)
+
+    def column(self, name: str) -> npt.NDArray[np.float64]:
+        """A result column over all segments (NaN where a segment's model lacks it)."""
+        out = np.full(self.t_ns.size, np.nan)
+        for idx, result in self.results:
+            cols = result.columns()
+            if name in cols:
+                out[idx] = cols[name]
+        return out
+
+
+@dataclass
+class Replay:
+    layout: Layout
+    segments: list[Segment]
+    wheels: dict[str, WheelReplay]
+    policy: str
+    recorded_parameters: bool
+    notes: list[str]
+
+    @property
+    def samples(self) -> int:
+        return sum(w.t_ns.size for w in self.wheels.values())
+
+
+def node_defaults() -> dict[str, Any]:
+    """tyre_node's parameters at their defaults (``brush.*`` and the settings)."""
+    from tyre_ros.node import ros_params
+    values: dict[str, Any] = {ros_params.BRUSH_PREFIX + spec.name: spec.default
+                              for spec in ros_params.BRUSH_SCHEMA}
+    values.update({s.name: s.default for s in ros_params.SETTINGS})
+    return values
+
+
+def recorded_parameter_changes(messages: Sequence[tuple[int, int, bytes]],
+                               node: str | None = None
+                               ) -> tuple[str | None, list[tuple[int, int, dict[str, Any]]]]:
+    """(node name, [(order, t_ns, {name: value})]) from recorded ParameterEvent messages of
+    the tyre node (the node whose events carry ``brush.*`` parameters, or ``node``)."""
+    if not messages:
+        return None, []
+    from rcl_interfaces.msg import ParameterEvent
+    from rclpy.parameter import parameter_value_to_python
+    from rclpy.serialization import deserialize_message
+    decoded = []
+    for order, t_ns, data in messages:
+        try:
+            event = deserialize_message(data, ParameterEvent)
+        except Exception as exc:  # a corrupt message: say which, keep the rest
+            raise BagError(f'{PARAMETER_EVENTS} message at {t_ns} ns does not decode: '
+                           f'{exc}') from None
+        changes = {p.name: parameter_value_to_python(p.value)
+                   for p in [*event.new_parameters, *event.changed_parameters]}
+        decoded.append((order, t_ns, event.node, changes))
+    if node is None:
+        candidates = [n for _, _, n, ch in decoded if any(k.startswith('brush.') for k in ch)]
+        node = candidates[0] if candidates else None
+    return node, [(o, t, ch) for o, t, n, ch in decoded if n == node and ch]
+
+
+def run_replay(bag: Bag, layout: Layout, *, overrides: Mapping[str, Any] | None = None,
+               use_recorded: bool = True, exact: bool = True, node: str | None = None,
+               progress: Callable[[int], None] | None = None) -> Replay:
+    """Align and evaluate a recording; see the module docstring."""
+    from tyre_ros.node.ros_params import ModelBuilder
+    overrides = dict(overrides or {})
+    notes: list[str] = []
+    wrench_topics = [f'{layout.namespace}/{w}/wrench' for w in layout.wheels]
+    events = collect(bag, layout, others=[PARAMETER_EVENTS, *wrench_topics],
+                     progress=progress)
+    node_name, changes = recorded_parameter_changes(
+        events.others.get(PARAMETER_EVENTS, []) if use_recorded else [], node)
+    if node_name:
+        notes.append(f'parameters recorded by {node_name}: {len(changes)} event(s)')
+    values = node_defaults()
+    builder = ModelBuilder()
+    pending = list(changes)
+    if pending and pending[0][0] <= (int(events.order[0]) if events.order.size else 0):
+        values.update(pending.pop(0)[2])   # the snapshot taken when recording started
+    values.update(overrides)
+    model = builder.candidate(values, changed=['magic_formula.tir_file'])
+    builder.commit()
+    segments = [Segment(0, None, dict(values), model)]
+    policy = str(values['publish_on'])
+    sync = InputSync(layout.wheels, policy=policy, input_timeout=float(values['input_timeout']))
+    for wheel, name, value in events.constants:
+        sync.set_constant(wheel, name, value)
+    ticks = _ticks(policy, events, wrench_topics, values, notes)
+    samples: list[tuple[Any, int]] = []
+    seg = 0
+    p_i = 0
+    t_i = 0
+    keys = events.keys
+    feed = sync.feed
+    for order, t_ns, key, value in zip(events.order.tolist(), events.t_ns.tolist(),
+                                       events.key.tolist(), events.value.tolist(), strict=True):
+        while p_i < len(pending) and pending[p_i][0] < order:
+            seg = _apply(pending[p_i], values, overrides, builder, sync, segments, notes)
+            p_i += 1
+        while t_i < len(ticks) and ticks[t_i][0] < order:
+            samples.extend((s, seg) for s in sync.tick(ticks[t_i][1]))
+            t_i += 1
+        wheel, name = keys[key]
+        sample = feed(wheel, name, value, t_ns)
+        if sample is not None:
+            samples.append((sample, seg))
+    for _, t_tick in ticks[t_i:]:
+        samples.extend((s, seg) for s in sync.tick(t_tick))
+    wheels = _evaluate(layout.wheels, samples, segments, exact)
+    return Replay(layout, segments, wheels, policy, bool(node_name), notes)
+
+
+def _ticks(policy: str, events: Any, wrench_topics: list[str], values: dict[str, Any],
+           notes: list[str]) -> list[tuple[int, int]]:
+    """Timer decisions as (order, t_ns): the recorded output stamps, else a regular grid."""
+    if policy != 'timer':
+        return []
+    recorded = sorted({(o, t) for topic in wrench_topics for o, t, _ in
+                       events.others.get(topic, [])}, key=lambda x: x[0])
+    if recorded:
+        first: dict[int, int] = {}
+        for o, t in recorded:
+            first.setdefault(t, o)
+        notes.append(f'timer ticks taken from {len(first)} recorded output stamps')
+        return sorted(((o - 1, t) for t, o in first.items()))  # before the outputs they made
+    if not events.t_ns.size:
+        return []
+    period = int(round(1e9 / float(values['rate_hz'])))
+    grid = range(int(events.t_ns[0]) + period, int(events.t_ns[-1]) + 1, period)
+    positions = np.searchsorted(events.t_ns, np.asarray(list(grid), dtype=np.int64),
+                                side='right')
+    notes.append(f'timer ticks on a {values["rate_hz"]} Hz grid ({len(grid)} ticks)')
+    return [(int(events.order[p - 1]) if p else -1, t) for p, t in zip(positions, grid,
+                                                                        strict=True)]
+
+
+def _apply(change: tuple[int, int, dict[str, Any]], values: dict[str, Any],
+           overrides: Mapping[str, Any], builder: Any, sync: InputSync,
+           segments: list[Segment], notes: list[str]) -> int:
+    _, t_ns, updates = change
+    candidate = dict(values)
+    candidate.update(updates)
+    candidate.update(overrides)
+    try:
+        model = builder.candidate(candidate, changed=list(updates))
+    except ValueError as exc:
+        notes.append(f'recorded change at {t_ns} ns not applicable here: {exc}')
+        return segments[-1].index
+    builder.commit()
+    values.clear()
+    values.update(candidate)
+    if 'input_timeout' in updates:
+        sync.input_timeout = float(values['input_timeout'])
+    segments.append(Segment(len(segments), t_ns, dict(values), model, tuple(updates)))
+    return segments[-1].index
+
+
+def _evaluate(wheels: Sequence[str], samples: list[tuple[Any, int]], segments: list[Segment],
+              exact: bool) -> dict[str, WheelReplay]:
+    out: dict[str, WheelReplay] = {}
+    for wheel in wheels:
+        mine = [(s, g) for s, g in samples if s.wheel == wheel]
+        t = np.asarray([s.t_ns for s, _ in mine], dtype=np.int64)
+        inputs = {name: np.asarray([getattr(s, name) for s, _ in mine], dtype=np.float64)
+                  for name in INPUT_COLUMNS}
+        seg = np.asarray([g for _, g in mine], dtype=np.int32)
+        replay = WheelReplay(wheel, t, inputs, seg)
+        for segment in segments:
+            idx = np.flatnonzero(seg == segment.index)
+            if not idx.size:
+                continue
+            result = segment.model.evaluate(
+                vx=inputs['speed'][idx], slip=inputs['slip'][idx], alpha=inputs['alpha'][idx],
+                fz=inputs['fz'][idx], camber=inputs['camber'][idx],
+                path='scalar' if exact else 'auto')
+            replay.results.append((idx, result))
+        out[wheel] = replay
+    return out

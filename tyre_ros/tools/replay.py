@@ -1,0 +1,123 @@
+"""``tyre-ros replay``: push a recorded bag through the tyre model, offline."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+import numpy as np
+
+from tyre_ros.bag import open_bag
+from tyre_ros.config import brush_mapping, read_yaml
+from tyre_ros.core.conventions import SIGN_CONVENTION_TEXT
+from tyre_ros.core.params import SCHEMA_BY_NAME, parse_overrides
+from tyre_ros.core.sync import POLICIES
+from tyre_ros.replay.compare import compare_with_recorded
+from tyre_ros.replay.engine import run_replay
+from tyre_ros.replay.inputs import resolve
+from tyre_ros.replay.output import write_bag, write_csv
+from tyre_ros.tools.common import add_model_options
+from tyre_ros.tools.progress import Progress
+
+EPILOG = '''\
+Inputs: by default the tyre_node topics <ns>/<wheel>/{speed,slip,alpha,fz[,camber]}
+(std_msgs/Float64) found in the bag. Bags from other stacks: --map NAME=TOPIC[:field.path]
+takes any numeric field of any message (speed=/odom:twist.twist.linear.x), --map NAME=NUMBER
+fixes one (fz=4000); NAME may be prefixed by a wheel (fl.fz=4200); --wheels names them.
+
+Parameters: those the node recorded on /parameter_events (start-up values and every live
+change, applied where they happened), then --model/--params/--set/--tir on top; without
+recorded parameters, the node defaults and the options.
+
+'''
+
+
+def register(sub: Any) -> None:
+    parser = sub.add_parser('replay', help='replay a bag through the model offline',
+                            description=__doc__, epilog=EPILOG + SIGN_CONVENTION_TEXT,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('bag', help='rosbag2 directory, .mcap or .db3 file')
+    parser.add_argument('--out', required=True, help='output bag directory (rosbag2 MCAP)')
+    parser.add_argument('--csv', metavar='FILE', help='also write a flat CSV table')
+    add_model_options(parser)
+    parser.set_defaults(model=None)
+    parser.add_argument('--map', dest='maps', action='append', default=[],
+                        metavar='NAME=SOURCE', help='input source (repeatable), see below')
+    parser.add_argument('--wheels', nargs='+', help='wheel names (default: from the bag)')
+    parser.add_argument('--namespace', help='topic prefix of the wheel topics (default: the '
+                                            'one with most wheel inputs)')
+    parser.add_argument('--publish-on', choices=POLICIES,
+                        help='alignment policy (default: recorded, else all_inputs)')
+    parser.add_argument('--input-timeout', type=float, help='stale input age [s]')
+    parser.add_argument('--ignore-recorded-params', action='store_true',
+                        help='do not apply the parameters recorded in the bag')
+    parser.add_argument('--fast', action='store_true',
+                        help='numpy path (agrees to ~1e-12 relative, not bit for bit, with '
+                             'what the node computes)')
+    parser.add_argument('--compare', action='store_true',
+                        help='compare with the wrenches recorded in the bag and report')
+    parser.set_defaults(func=run)
+
+
+def overrides_from_args(args: argparse.Namespace) -> dict[str, Any]:
+    """The node parameters the options set explicitly (validated by the model builder)."""
+    out: dict[str, Any] = {}
+    if args.params:
+        mapping = brush_mapping(read_yaml(args.params), source=args.params)
+        for key, value in mapping.items():
+            spec = SCHEMA_BY_NAME.get(str(key))
+            if spec is None:
+                from tyre_ros.core.params import BrushParams
+                BrushParams.from_mapping({key: value}, source=args.params)  # raises, named
+                continue
+            out[f'brush.{key}'] = spec.check(value, source=args.params)
+    for key, value in parse_overrides(args.overrides).items():
+        spec = SCHEMA_BY_NAME.get(key)
+        if spec is None:
+            from tyre_ros.core.params import BrushParams
+            BrushParams.from_mapping({key: value}, source='--set')
+            continue
+        out[f'brush.{key}'] = spec.check(value, source='--set')
+    if args.model:
+        out['model'] = args.model
+    if args.tir:
+        out['magic_formula.tir_file'] = args.tir
+    if args.publish_on:
+        out['publish_on'] = args.publish_on
+    if args.input_timeout is not None:
+        out['input_timeout'] = float(args.input_timeout)
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    overrides = overrides_from_args(args)
+    with open_bag(args.bag) as bag:
+        for warning in bag.warnings:
+            print(f'tyre-ros replay: warning: {warning}', file=sys.stderr)
+        layout = resolve(bag, args.maps, args.wheels, args.namespace)
+        progress = Progress(bag.message_count, 'reading')
+        replay = run_replay(bag, layout, overrides=overrides,
+                            use_recorded=not args.ignore_recorded_params, exact=not args.fast,
+                            progress=progress)
+        progress.done()
+        report = compare_with_recorded(bag, replay) if args.compare else None
+    counts = write_bag(replay, args.out)
+    print(f'tyre-ros replay: {replay.samples} wheel samples from {args.bag} '
+          f'({", ".join(layout.wheels)}; publish_on={replay.policy}; '
+          f'{len(replay.segments)} parameter segment(s)) -> {args.out}', file=sys.stderr)
+    for note in replay.notes:
+        print(f'  {note}', file=sys.stderr)
+    for topic, count in sorted(counts.items()):
+        print(f'  {topic}: {count}', file=sys.stderr)
+    if args.csv:
+        rows = write_csv(replay, args.csv)
+        print(f'  {rows} rows -> {args.csv}', file=sys.stderr)
+    invalid = sum(int(np.count_nonzero(w.column('status'))) for w in replay.wheels.values())
+    if invalid:
+        print(f'  {invalid} invalid sample(s) published no wrench (see --csv status)',
+              file=sys.stderr)
+    if report is not None:
+        print(report.text(), file=sys.stderr)
+        return 0 if report.identical else 1
+    return 0
