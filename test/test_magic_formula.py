@@ -480,3 +480,21 @@ def test_result_columns(book_tyre: TirTyre) -> None:
                                  'sigma_x', 'sigma_y'}
     with pytest.raises(dataclasses.FrozenInstanceError):
         r.fx = r.fy  # type: ignore[misc]
+
+
+def test_scalar_path_is_batch_invariant_for_exact_replay() -> None:
+    """What the node computes one sample at a time, a replay gets in one call."""
+    from tyre_ros.core import load_tir as _load
+    tyre = _load(Path(__file__).resolve().parents[1] / 'config' / 'tyres'
+                 / 'pacejka2012_205_60R15.tir')
+    rng = np.random.default_rng(5)
+    n = 50
+    inputs = {'vx': rng.uniform(1, 40, n), 'slip': rng.uniform(-0.5, 0.5, n),
+              'alpha': rng.uniform(-0.2, 0.2, n), 'fz': rng.uniform(1000, 7000, n)}
+    whole = evaluate_mf(tyre, **inputs, path='scalar')
+    for i in range(n):
+        one = evaluate_mf(tyre, **{k: v[i:i + 1] for k, v in inputs.items()})
+        for name in ('fx', 'fy', 'mz', 'mx', 'my'):
+            assert getattr(one, name)[0] == getattr(whole, name)[i], name
+    vector = evaluate_mf(tyre, **inputs, path='vector')
+    np.testing.assert_allclose(vector.fx, whole.fx, rtol=1e-10, atol=1e-8)

@@ -142,3 +142,15 @@ def test_core_sync_imports_no_ros() -> None:
     names |= {n.module.split('.')[0] for n in ast.walk(tree)
               if isinstance(n, ast.ImportFrom) and n.module}
     assert names <= {'__future__', 'collections', 'dataclasses', 'typing', 'numpy'}
+
+
+def test_constant_inputs_never_need_refreshing() -> None:
+    sync = InputSync(['w'], 'all_inputs', input_timeout=0.1)
+    sync.set_constant('w', 'fz', 4000.0)
+    sync.set_constant('w', 'slip', 0.0)
+    assert sync.feed('w', 'speed', 10.0, 1) is None
+    sample = sync.feed('w', 'alpha', 0.01, 2)
+    assert sample is not None and sample.fz == 4000.0 and sample.slip == 0.0
+    assert sync.feed('w', 'speed', 11.0, 10**9) is None      # alpha not refreshed yet
+    late = sync.feed('w', 'alpha', 0.02, 10**9 + 1)
+    assert late is not None and late.speed == 11.0           # the constants are never stale

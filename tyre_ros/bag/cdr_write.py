@@ -47,23 +47,20 @@ def wrench_stamped_batch(t_ns: npt.ArrayLike, frame_id: str,
     return [raw[i:i + size] for i in range(0, len(raw), size)]
 
 
-class _Writer:
-    __slots__ = ('buf',)
+_PADS = (b'', b'\x00', b'\x00\x00', b'\x00\x00\x00')
+_U32 = struct.Struct('<I').pack
 
-    def __init__(self) -> None:
-        self.buf = bytearray()
 
-    def align(self, n: int) -> None:
-        self.buf.extend(b'\x00' * _pad(len(self.buf), n))
-
-    def u32(self, value: int) -> None:
-        self.align(4)
-        self.buf.extend(struct.pack('<I', value))
-
-    def string(self, text: str) -> None:
-        data = text.encode('utf-8') + b'\x00'
-        self.u32(len(data))
-        self.buf.extend(data)
+def _strings(out: list[bytes], off: int, texts: Sequence[bytes]) -> int:
+    """Append CDR strings (uint32 length incl. NUL, bytes, NUL) at body offset ``off``."""
+    for data in texts:
+        pad = -off & 3
+        out.append(_PADS[pad])
+        out.append(_U32(len(data) + 1))
+        out.append(data)
+        out.append(b'\x00')
+        off += pad + 5 + len(data)
+    return off
 
 
 def diagnostic_array(t_ns: int, frame_id: str,
@@ -71,17 +68,16 @@ def diagnostic_array(t_ns: int, frame_id: str,
                      ) -> bytes:
     """A serialized DiagnosticArray; each status is (level, name, message, hardware_id,
     [(key, value), ...])."""
-    w = _Writer()
-    w.buf.extend(struct.pack('<iI', t_ns // _NS, t_ns % _NS))
-    w.string(frame_id)
-    w.u32(len(statuses))
+    out = [CDR_LE, struct.pack('<iI', t_ns // _NS, t_ns % _NS)]
+    off = _strings(out, 8, [frame_id.encode()])
+    pad = -off & 3
+    out += [_PADS[pad], _U32(len(statuses))]
+    off += pad + 4
     for level, name, message, hardware_id, values in statuses:
-        w.buf.append(level & 0xFF)
-        w.string(name)
-        w.string(message)
-        w.string(hardware_id)
-        w.u32(len(values))
-        for key, value in values:
-            w.string(key)
-            w.string(value)
-    return CDR_LE + bytes(w.buf)
+        out.append(bytes((level & 0xFF,)))
+        off = _strings(out, off + 1, [name.encode(), message.encode(), hardware_id.encode()])
+        pad = -off & 3
+        out += [_PADS[pad], _U32(len(values))]
+        off += pad + 4
+        off = _strings(out, off, [x.encode() for kv in values for x in kv])
+    return b''.join(out)

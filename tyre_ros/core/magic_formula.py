@@ -38,6 +38,8 @@ Num = Any
 EPSILON: Final[float] = 1e-6
 #: Batches up to this size use the pure-Python ``math`` back end.
 SCALAR_PATH_MAX: Final[int] = 8
+#: ``path`` choices: 'auto' (scalar up to SCALAR_PATH_MAX samples), 'scalar', 'vector'.
+PATHS: Final[tuple[str, ...]] = ('auto', 'scalar', 'vector')
 #: Batches are evaluated in chunks of this many samples (keeps temporaries in cache).
 CHUNK: Final[int] = 4096
 
@@ -536,7 +538,8 @@ def _classify_py(vx: float, slip: float, alpha: float, fz: float, camber: float,
 def evaluate_mf(tyre: TirTyre, vx: npt.ArrayLike = 0.0, slip: npt.ArrayLike = 0.0,
                 alpha: npt.ArrayLike = 0.0, fz: npt.ArrayLike = 0.0,
                 camber: npt.ArrayLike = 0.0, pressure: npt.ArrayLike | None = None, *,
-                low_speed: bool = True, range_mode: str = 'flag') -> MFResult:
+                low_speed: bool = True, range_mode: str = 'flag',
+                path: str = 'auto') -> MFResult:
     """Evaluate the Magic Formula of ``tyre`` at broadcast inputs (SI, ISO-W signs).
 
     ``pressure`` None uses the file's INFLPRES (files without NOMPRES have no pressure
@@ -555,11 +558,13 @@ def evaluate_mf(tyre: TirTyre, vx: npt.ArrayLike = 0.0, slip: npt.ArrayLike = 0.
     if range_mode not in RANGE_MODES:
         raise TyreModelError(f'range_mode {range_mode!r} is not one of {RANGE_MODES}',
                              key='range_mode')
+    if path not in PATHS:
+        raise ValueError(f'path {path!r} is not one of {", ".join(PATHS)}')
     core_np, core_py, lim = _cores(tyre)
     if pressure is None:
         pressure = lim['INFLPRES']
     raw = (vx, slip, alpha, fz, camber, pressure)
-    if all(type(v) is float or type(v) is int for v in raw):
+    if path != 'vector' and all(type(v) is float or type(v) is int for v in raw):
         shape: tuple[int, ...] = ()
         lists = [[float(v)] for v in raw]  # type: ignore[arg-type]
     else:
@@ -573,7 +578,7 @@ def evaluate_mf(tyre: TirTyre, vx: npt.ArrayLike = 0.0, slip: npt.ArrayLike = 0.
         except (ValueError, TypeError) as exc:
             raise TyreModelError(f'inputs cannot be broadcast together: {exc}') from None
         size = math.prod(shape)
-        if size > SCALAR_PATH_MAX:
+        if size == 0 or path == 'vector' or (path == 'auto' and size > SCALAR_PATH_MAX):
             return _evaluate_np(core_np, lim, arrays, shape, low_speed, range_mode)
         flat1 = len(shape) == 1
         lists = [(a.tolist() if flat1 else a.reshape(-1).tolist()) if a.shape == shape else

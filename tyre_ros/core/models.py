@@ -70,5 +70,5 @@ class TyreModel:
             return evaluate_brush(self.brush, vx=vx, slip=slip, alpha=alpha, fz=fz, path=path)
         from .magic_formula import evaluate_mf
         result: ModelResult = evaluate_mf(self.tyre, vx=vx, slip=slip, alpha=alpha, fz=fz,
-                                          camber=camber, pressure=pressure)
+                                          camber=camber, pressure=pressure, path=path)
         return result

@@ -177,6 +177,16 @@ class InputSync:
                       if w.seq[n] != _NEVER and t_ns - w.t_ns[n] > self._timeout_ns)
         return Freshness(missing=missing, stale=stale, age=age)
 
+    def set_constant(self, wheel: str, name: str, value: float) -> None:
+        """Fix one input of ``wheel`` to ``value``: it is never stale and never needs
+        refreshing (the replay tool's ``--map NAME=NUMBER``)."""
+        w = self.wheels[wheel]
+        if name not in w.seq:
+            raise ValueError(f'unknown input {name!r}; known: {", ".join(ALL_INPUTS)}')
+        w.value[name] = float(value)
+        if name in w.needed:
+            w.needed.remove(name)
+
     def _all_fresh(self, w: WheelInputs, t_ns: int) -> bool:
         oldest = t_ns - self._timeout_ns
         times = w.t_ns

@@ -70,11 +70,16 @@ class PatchMessage:
             self._keys = keys
             self._values = [KeyValue(key=k) for k in keys] + [KeyValue(key='model')]
             self.status.values = self._values
+        message = ''
         for kv, key in zip(self._values, keys, strict=False):
-            kv.value = format_value(key, columns[key][index])
+            column = columns[key]
+            # ``item`` gives a Python scalar: its repr is much cheaper than numpy's
+            value = column.item(index) if hasattr(column, 'item') else column[index]
+            kv.value = text = format_value(key, value)
+            if key == 'regime':
+                message = text
         self._values[-1].value = model
-        self.status.message = (format_value('regime', columns['regime'][index])
-                               if 'regime' in columns else '')
+        self.status.message = message
         stamp = self.msg.header.stamp
         stamp.sec = t_ns // _NS
         stamp.nanosec = t_ns % _NS

@@ -9,23 +9,17 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
-from typing import Any
-
 import numpy as np
 
 from tyre_ros.bag import BagWriter
 from tyre_ros.bag.cdr_write import diagnostic_array, wrench_stamped_batch
 from tyre_ros.core.conventions import Status, regime_text, status_text
+from tyre_ros.node.messages import format_value as _format
 from tyre_ros.replay.engine import INPUT_COLUMNS, Replay
 
 WRENCH_TYPE = 'geometry_msgs/msg/WrenchStamped'
 PATCH_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
 FORCE_COLUMNS = ('fx', 'fy', 'mz', 'mx', 'my')
-
-
-def _format(key: str, value: Any) -> str:
-    from tyre_ros.node.messages import format_value
-    return format_value(key, value)
 
 
 def write_bag(replay: Replay, out: str | Path, *, node_name: str = 'tyre_node',
@@ -57,19 +51,19 @@ def write_bag(replay: Replay, out: str | Path, *, node_name: str = 'tyre_node',
                                      strict=True):
                     messages.append((t_ns, wrench_topic, raw))
                 if every:
-                    patch = {k: np.asarray(v)[ok].tolist()
+                    patch = {k: [_format(k, x) for x in np.asarray(v)[ok].tolist()]
                              for k, v in result.patch_columns().items()}
                     keys = list(patch)
+                    name = f'{node_name}: {wheel} patch'
+                    kind = segment.model.kind
                     for j, t_ns in enumerate(t.tolist()):
                         patch_count += 1
                         if patch_count % every:
                             continue
-                        kv = [(k, _format(k, patch[k][j])) for k in keys]
-                        kv.append(('model', segment.model.kind))
-                        message = (_format('regime', patch['regime'][j]) if 'regime' in patch
-                                   else '')
-                        raw = diagnostic_array(t_ns, frame, [(0, f'{node_name}: {wheel} patch',
-                                                              message, wheel, kv)])
+                        kv = [(k, patch[k][j]) for k in keys]
+                        kv.append(('model', kind))
+                        message = patch['regime'][j] if 'regime' in patch else ''
+                        raw = diagnostic_array(t_ns, frame, [(0, name, message, wheel, kv)])
                         messages.append((t_ns, patch_topic, raw))
             messages.sort(key=lambda m: (m[0], m[1] != wrench_topic))
             for t_ns, topic, raw in messages:

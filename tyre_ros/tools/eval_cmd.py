@@ -73,9 +73,9 @@ def read_inputs(path: str) -> tuple[dict[str, npt.NDArray[np.float64]], list[str
 def run(args: argparse.Namespace) -> int:
     model = model_from_args(args)
     inputs, present, problems = read_inputs(args.input)
-    extra = {c: inputs[c] for c in OPTIONAL if c in inputs} if model.kind != 'brush' else {}
     result = model.evaluate(vx=inputs['vx'], slip=inputs['slip'], alpha=inputs['alpha'],
-                            fz=inputs['fz'], **extra)
+                            fz=inputs['fz'], camber=inputs.get('camber', 0.0),
+                            pressure=inputs.get('pressure'))
     columns = result.columns()
     out_names = [n for n in columns if n not in present and n != 'status']
     status = columns['status']

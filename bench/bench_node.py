@@ -1,0 +1,205 @@
+"""End-to-end benchmark of tyre_node (prints figures; not a test).
+
+Three processes on localhost: the node (its console script, shipped params file), a
+publisher process that sends, per tick, the four Float64 inputs of 4 wheels (reliable QoS,
+the tick number encoded in ``fz`` so each wrench names its tick), and this process, which
+receives the wrenches and reads the node's CPU time from /proc. For each rate it reports
+lost wheel-ticks, p50/p99 latency from the last input of a tick to its wrench, and the
+node's CPU use; the highest rate with no lost tick is marked.
+
+    .venv/bin/python bench/bench_node.py                       # both executors
+    .venv/bin/python bench/bench_node.py --executor events --rates 500 1000 --duration 5
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+PARAMS = REPO / 'config' / 'tyre_node.yaml'
+WHEELS = ('fl', 'fr', 'rl', 'rr')
+INPUTS = ('speed', 'slip', 'alpha', 'fz')
+FZ0 = 3000.0
+CLK_TCK = os.sysconf('SC_CLK_TCK')
+
+
+def _env() -> dict[str, str]:
+    env = os.environ  # this process (the receiver) and the children share the settings
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 50))
+    prefix = sys.prefix
+    env['AMENT_PREFIX_PATH'] = prefix + (':' + env['AMENT_PREFIX_PATH']
+                                         if env.get('AMENT_PREFIX_PATH') else '')
+    env.pop('ROS_PYTHON_CHECK_FIELDS', None)  # measure the production path
+    return dict(env)
+
+
+def publisher_main(ns: str, rate: float, duration: float, out: str) -> None:
+    """Publisher role: wait for the node, then send ticks at ``rate`` for ``duration``."""
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64
+    rclpy.init()
+    node = rclpy.create_node('bench_publisher')
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    pubs = [[node.create_publisher(Float64, f'{ns}/{w}/{n}', qos) for n in INPUTS]
+            for w in WHEELS]
+    deadline = time.monotonic() + 30
+    while any(p.get_subscription_count() == 0 for row in pubs for p in row):
+        if time.monotonic() > deadline:
+            sys.exit('bench publisher: the node did not appear')
+        time.sleep(0.05)
+    time.sleep(1.0)
+    msgs = [[Float64() for _ in INPUTS] for _ in WHEELS]
+    period = 1.0 / rate
+    n_ticks = int(rate * duration)
+    sent = []
+    start = time.monotonic() + 0.05
+    t_start = time.time_ns()
+    for k in range(n_ticks):
+        target = start + k * period
+        while True:
+            delay = target - time.monotonic()
+            if delay <= 0:
+                break
+            if delay > 0.0003:
+                time.sleep(delay - 0.0002)
+        values = (10.0 + 0.001 * (k % 1000), 0.02, 0.03, FZ0 + k)
+        for w in range(len(WHEELS)):
+            row, m = pubs[w], msgs[w]
+            for i in range(len(INPUTS)):
+                m[i].data = values[i]
+                row[i].publish(m[i])
+        sent.append(time.time_ns())  # after the last input of the tick (all wheels)
+    t_end = time.time_ns()
+    Path(out).write_text(json.dumps({'sent': sent, 'start': t_start, 'end': t_end}))
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+def _cpu_s(pid: int) -> float:
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+def run_executor(executor: str, rates: list[float], duration: float,
+                 patch_decimation: int | None = None) -> list[dict[str, float]]:
+    import rclpy
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.experimental import EventsExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    ns = f'/bench_{executor}'
+    env = _env()  # before rclpy.init below
+    node_proc = subprocess.Popen(
+        [str(Path(sys.prefix) / 'bin' / 'tyre_node'), '--executor', executor, '--ros-args',
+         '--params-file', str(PARAMS), '-r', f'__ns:={ns}',
+         *([] if patch_decimation is None else ['-p', f'patch_decimation:={patch_decimation}'])],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    rclpy.init()
+    rx = rclpy.create_node('bench_receiver')
+    received: dict[str, list[tuple[int, int]]] = {w: [] for w in WHEELS}
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    subs = []
+    for w in WHEELS:
+        def cb(msg: WrenchStamped, w: str = w) -> None:
+            received[w].append((int(round(msg.wrench.force.z - FZ0)), time.time_ns()))
+        subs.append(rx.create_subscription(WrenchStamped, f'{ns}/{w}/wrench', cb, qos))
+    ex = EventsExecutor()
+    ex.add_node(rx)
+    rows = []
+    try:
+        for rate in rates:
+            for w in WHEELS:
+                received[w].clear()
+            with tempfile.NamedTemporaryFile(suffix='.json', delete=False) as f:
+                out = f.name
+            pub = subprocess.Popen(
+                [sys.executable, __file__, '--role', 'publish', '--ns', ns, '--rate',
+                 str(rate), '--duration', str(duration), '--out', out], env=env)
+            cpu_samples = []
+            while pub.poll() is None:
+                ex.spin_once(timeout_sec=0.05)
+                cpu_samples.append((time.time_ns(), _cpu_s(node_proc.pid)))
+            tail = time.monotonic() + 0.5
+            while time.monotonic() < tail:
+                ex.spin_once(timeout_sec=0.05)
+            if pub.returncode != 0:
+                raise SystemExit(f'publisher failed ({pub.returncode})')
+            data = json.loads(Path(out).read_text())
+            os.unlink(out)
+            sent, t0, t1 = data['sent'], data['start'], data['end']
+            lat = []
+            got = 0
+            for w in WHEELS:
+                seen = set()
+                for k, t_rx in received[w]:
+                    if 0 <= k < len(sent) and k not in seen:
+                        seen.add(k)
+                        lat.append((t_rx - sent[k]) * 1e-6)
+                got += len(seen)
+            lost = len(sent) * len(WHEELS) - got
+            first_lost = min((k for w in WHEELS for k in set(range(len(sent))) -
+                              {k for k, _ in received[w]}), default=-1)
+            inside = [(t, c) for t, c in cpu_samples if t0 <= t <= t1]
+            cpu = ((inside[-1][1] - inside[0][1]) / ((inside[-1][0] - inside[0][0]) * 1e-9)
+                   if len(inside) > 1 else float('nan'))
+            lat.sort()
+            p50 = lat[len(lat) // 2] if lat else float('nan')
+            p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))] if lat else float('nan')
+            achieved = len(sent) / ((t1 - t0) * 1e-9)
+            rows.append({'rate': rate, 'achieved': achieved, 'ticks': len(sent),
+                         'lost': lost, 'p50_ms': p50, 'p99_ms': p99, 'cpu': 100.0 * cpu})
+            r = rows[-1]
+            print(f'  {executor:15s} {rate:7.0f} Hz (sent {achieved:7.1f}/s) ticks {len(sent):6d} '
+                  f'lost {lost:6d}  p50 {p50:6.3f} ms  p99 {p99:7.3f} ms  node CPU '
+                  f'{r["cpu"]:5.1f} %  (first lost tick {first_lost})', flush=True)
+    finally:
+        ex.shutdown()
+        rx.destroy_node()
+        rclpy.shutdown()
+        node_proc.send_signal(2)
+        try:
+            node_proc.wait(10)
+        except subprocess.TimeoutExpired:
+            node_proc.kill()
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--role', default='bench', choices=['bench', 'publish'])
+    parser.add_argument('--executor', choices=['events', 'single_threaded', 'both'],
+                        default='both')
+    parser.add_argument('--rates', type=float, nargs='+',
+                        default=[250.0, 500.0, 750.0, 1000.0, 1500.0])
+    parser.add_argument('--duration', type=float, default=4.0, help='s per rate')
+    parser.add_argument('--patch-decimation', type=int, default=None,
+                        help='override patch_decimation (shipped file: 1)')
+    parser.add_argument('--ns', default='')
+    parser.add_argument('--rate', type=float, default=500.0)
+    parser.add_argument('--out', default='')
+    args = parser.parse_args()
+    if args.role == 'publish':
+        publisher_main(args.ns, args.rate, args.duration, args.out)
+        return
+    executors = ['events', 'single_threaded'] if args.executor == 'both' else [args.executor]
+    print(f'tyre_node benchmark: 4 wheels x 4 Float64 inputs per tick, {args.duration:g} s per '
+          f'rate, {os.cpu_count()} cores')
+    for executor in executors:
+        rows = run_executor(executor, args.rates, args.duration, args.patch_decimation)
+        clean = [r['rate'] for r in rows if r['lost'] == 0]
+        best = max(clean) if clean else None
+        print(f'  -> {executor}: highest rate with no lost tick: '
+              f'{best if best is not None else "none"} Hz', flush=True)
+
+
+if __name__ == '__main__':
+    main()
