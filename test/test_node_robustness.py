@@ -101,7 +101,8 @@ def test_incompatible_qos_is_logged_and_counted(tmp_path: Path, tester: Tester) 
 def test_flood_of_invalid_messages_does_not_stop_a_good_wheel(tmp_path: Path,
                                                               tester: Tester) -> None:
     ns = '/test_flood'
-    proc = start(tmp_path, ns)
+    # reliable inputs: this test is about bad values, not about best-effort loss in bursts
+    proc = start(tmp_path, ns, '-p', 'qos.reliability:=reliable')
     try:
         t = tester
         t.publishers(ns, ['fl', 'fr'])
@@ -139,8 +140,10 @@ def test_shutdown_on_signal(tmp_path: Path, tester: Tester, sig: int, executor: 
     ns = f'/test_signal_{sig}_{executor}'
     proc = start(tmp_path, ns, args=['--executor', executor])
     try:
+        tester.publishers(ns, ['fl'])
         tester.listen(ns, ['fl'])
-        tester.wait_discovery()  # the node is spinning
+        tester.wait_discovery()
+        tester.warm_up(['fl'])  # a wrench came back: the node is spinning
     except BaseException:
         proc.kill()
         raise
@@ -189,7 +192,7 @@ def test_recording_to_a_bag(tmp_path: Path, tester: Tester) -> None:
     bag_module = pytest.importorskip('tyre_ros.bag.reader')
     ns = '/test_record'
     bag = tmp_path / 'run'
-    proc = start(tmp_path, ns, '-p', f'record.path:={bag}')
+    proc = start(tmp_path, ns, '-p', f'record.path:={bag}', '-p', 'qos.reliability:=reliable')
     try:
         t = tester
         t.publishers(ns, ['fl'])

@@ -77,6 +77,10 @@ def main(args: Sequence[str] | None = None) -> int:
         except STARTUP_ERRORS as exc:
             print(f'tyre_node: error: {exc}', file=sys.stderr)
             return 1
+        except Exception:
+            if not rclpy.ok():  # SIGINT/SIGTERM during start-up: a clean stop, not a crash
+                return 0
+            raise
         kind = options.executor or str(node.get_parameter('executor').value)
         executor = make_executor(kind)
         executor.add_node(node)

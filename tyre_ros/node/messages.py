@@ -6,7 +6,7 @@ once, so reuse is safe). Every float field is assigned a Python ``float``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -62,7 +62,7 @@ class PatchMessage:
         self._keys: tuple[str, ...] = ()
         self._values: list[KeyValue] = []
 
-    def fill(self, t_ns: int, columns: Mapping[str, Sequence[Any]], index: int,
+    def fill(self, t_ns: int, columns: Mapping[str, Any], index: int,
              model: str) -> DiagnosticArray:
         """Set the stamp and one KeyValue per patch column (sample ``index``) plus ``model``."""
         keys = tuple(columns)

@@ -74,7 +74,7 @@ class TyreNode(Node):
         self._counters = {w: WheelCounters() for w in self._wheels}
         self._patch_count = dict.fromkeys(self._wheels, 0)
         self._recorder: Recorder | None = None
-        self._clock = self.get_clock()
+        self._node_clock = self.get_clock()
 
         record_path = str(values['record.path'])
         if record_path:
@@ -120,17 +120,21 @@ class TyreNode(Node):
 
     def _subscribe(self, wheel: str, name: str, qos: QoSProfile) -> None:
         topic = f'{wheel}/{name}'
-        events = SubscriptionEventCallbacks(
-            incompatible_qos=lambda info, w=wheel, t=topic: self._on_incompatible_qos(
-                w, t, info))
-        sub = self.create_subscription(
-            Float64, topic, lambda msg, w=wheel, n=name: self._on_input(w, n, msg), qos,
-            event_callbacks=events)
+
+        def on_message(msg: Float64) -> None:
+            self._on_input(wheel, name, msg)
+
+        def on_incompatible(info: QoSRequestedIncompatibleQoSInfo) -> None:
+            self._on_incompatible_qos(wheel, topic, info)
+
+        events = SubscriptionEventCallbacks(incompatible_qos=on_incompatible)
+        sub = self.create_subscription(Float64, topic, on_message, qos,
+                                       event_callbacks=events)
         self._subscriptions_by_input[(wheel, name)] = sub
 
     def _on_input(self, wheel: str, name: str, msg: Float64) -> None:
         """The single entry point of every input message."""
-        t_ns = self._clock.now().nanoseconds
+        t_ns = self._node_clock.now().nanoseconds
         recorder = self._recorder
         if recorder is not None:
             recorder.on_input(self._subscriptions_by_input[(wheel, name)].topic_name, msg,
@@ -140,7 +144,7 @@ class TyreNode(Node):
             self._compute((sample,))
 
     def _on_tick(self) -> None:
-        samples = self._sync.tick(self._clock.now().nanoseconds)
+        samples = self._sync.tick(self._node_clock.now().nanoseconds)
         if samples:
             self._compute(samples)
 
@@ -204,7 +208,7 @@ class TyreNode(Node):
             recorder.on_output(publisher.topic_name, msg, t_ns)
 
     def _publish_diagnostics(self) -> None:
-        t_ns = self._clock.now().nanoseconds
+        t_ns = self._node_clock.now().nanoseconds
         model = self._model_text()
         statuses = []
         for wheel in self._wheels:
