@@ -48,7 +48,9 @@ class Recorder(Protocol):
 
     def add_topic(self, topic: str, msg_type: str, qos: QoSProfile) -> None: ...
     def on_input(self, topic: str, msg: Any, t_ns: int) -> None: ...
-    def on_output(self, topic: str, msg: Any, t_ns: int) -> None: ...
+    def on_output(self, topic: str, raw: bytes, t_ns: int) -> None: ...
+    def on_parameters(self, node: str, values: dict[str, Any], *, new: bool,
+                      t_ns: int) -> None: ...
     def close(self) -> None: ...
 
 
@@ -105,6 +107,8 @@ class TyreNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', OUTPUT_QOS)
         if self._recorder is not None:
             self._recorder_topics()
+            self._recorder.on_parameters(self.get_fully_qualified_name(), dict(values),
+                                         new=True, t_ns=self._node_clock.now().nanoseconds)
         self._diag_msg = DiagnosticArray()
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
         self._tick_timer = None
@@ -201,11 +205,15 @@ class TyreNode(Node):
                     self._publish(self._patch_pub[wheel], patch, s.t_ns)
 
     def _publish(self, publisher: Publisher, msg: Any, t_ns: int) -> None:
-        """The single exit point of every published message."""
-        publisher.publish(msg)
+        """The single exit point of every published message (serialized once when
+        recording: the recorded bytes are the published ones)."""
         recorder = self._recorder
-        if recorder is not None:
-            recorder.on_output(publisher.topic_name, msg, t_ns)
+        if recorder is None:
+            publisher.publish(msg)
+            return
+        raw = serialize_message(msg)
+        publisher.publish(raw)
+        recorder.on_output(publisher.topic_name, raw, t_ns)
 
     def _publish_diagnostics(self) -> None:
         t_ns = self._node_clock.now().nanoseconds
@@ -260,6 +268,10 @@ class TyreNode(Node):
         if model is not None:
             self._builder.commit()
             self._model = model
+        if self._recorder is not None:
+            self._recorder.on_parameters(
+                self.get_fully_qualified_name(), {n: values[n] for n in changed}, new=False,
+                t_ns=self._node_clock.now().nanoseconds)
         if 'input_timeout' in changed:
             self._sync.input_timeout = float(values['input_timeout'])
         if 'patch_decimation' in changed:
@@ -324,34 +336,10 @@ class TyreNode(Node):
             recorder.close()
 
 
-class BagRecorder:
-    """Records through ``tyre_ros.bag.writer.BagWriter``: CDR bytes, receive time as log time."""
-
-    def __init__(self, path: str) -> None:
-        from tyre_ros.bag.writer import BagWriter
-        self._writer = BagWriter(path)
-        self.path = path
-
-    def add_topic(self, topic: str, msg_type: str, qos: QoSProfile) -> None:
-        from tyre_ros.bag.qos import QosProfile
-        reliability = ('reliable' if qos.reliability == ReliabilityPolicy.RELIABLE
-                       else 'best_effort')
-        self._writer.add_topic(topic, msg_type, QosProfile(depth=qos.depth,
-                                                           reliability=reliability))
-
-    def on_input(self, topic: str, msg: Any, t_ns: int) -> None:
-        self._writer.write(topic, serialize_message(msg), t_ns)
-
-    def on_output(self, topic: str, msg: Any, t_ns: int) -> None:
-        self._writer.write(topic, serialize_message(msg), t_ns)
-
-    def close(self) -> None:
-        self._writer.close()
-
-
-def open_recorder(path: str, node: Node) -> BagRecorder | None:
+def open_recorder(path: str, node: Node) -> Recorder | None:
     """The recorder for ``record.path``; ``None`` (with a warning) when recording is missing."""
     try:
+        from tyre_ros.node.recorder import BagRecorder
         return BagRecorder(path)
     except ImportError as exc:
         node.get_logger().warning(

@@ -56,6 +56,8 @@ class WheelReplay:
             cols = result.columns()
             if name in cols:
                 out[idx] = cols[name]
+            elif name in ('mx', 'my'):     # every model has them, not all list them
+                out[idx] = getattr(result, name)
         return out
 
 

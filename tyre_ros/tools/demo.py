@@ -85,7 +85,7 @@ def _drive(manoeuvre: Any, change_at: float) -> tuple[dict[str, Any], float]:
     rclpy.init()
     driver = DemoDriver(NAMESPACE, WHEELS)
     try:
-        driver.wait_for_node()
+        driver.wait_for_tyre_node()
         changed = driver.drive(manoeuvre, change_at, WET)
         return driver.received, changed
     finally:

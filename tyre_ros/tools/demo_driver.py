@@ -3,6 +3,7 @@ collects the wrenches it publishes, and changes a parameter live halfway."""
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -37,7 +38,7 @@ class DemoDriver(Node):
         self.received = {w: Received() for w in wheels}
         for w in wheels:
             self.create_subscription(WrenchStamped, f'{namespace}/{w}/wrench',
-                                     lambda msg, w=w: self._on_wrench(w, msg), qos)
+                                     functools.partial(self._on_wrench, w), qos)
         self.params = AsyncParameterClient(self, f'{namespace}/tyre_node')
         self._msg = Float64()
 
@@ -47,7 +48,7 @@ class DemoDriver(Node):
         f, m = msg.wrench.force, msg.wrench.torque
         r.values.append((f.x, f.y, f.z, m.x, m.y, m.z))
 
-    def wait_for_node(self, timeout: float = 20.0) -> None:
+    def wait_for_tyre_node(self, timeout: float = 20.0) -> None:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             connected = all(p.get_subscription_count() > 0 for p in self.pubs.values())
@@ -63,7 +64,7 @@ class DemoDriver(Node):
             msg.data = float(states[wheel][name][i])
             pub.publish(msg)
 
-    def set_parameters(self, values: dict[str, float], timeout: float = 10.0) -> list[Any]:
+    def change_parameters(self, values: dict[str, float], timeout: float = 10.0) -> list[Any]:
         future = self.params.set_parameters_atomically(
             [Parameter(k, value=float(v)) for k, v in values.items()])
         rclpy.spin_until_future_complete(self, future, timeout_sec=timeout)
@@ -86,7 +87,7 @@ class DemoDriver(Node):
                     break
                 rclpy.spin_once(self, timeout_sec=min(rest, 0.005))
             if changed_at < 0 and t[i] >= change_at:
-                result = self.set_parameters(change)[0]
+                result = self.change_parameters(change)[0]
                 if not result.successful:
                     raise RuntimeError(f'parameter change rejected: {result.reason}')
                 changed_at = float(t[i])
