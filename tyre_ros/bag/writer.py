@@ -253,7 +253,8 @@ class BagWriter:
         self._mcap.start(profile=MCAP_PROFILE, library=LIBRARY)
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, _Topic] = {}
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()        # the MCAP writer (file I/O happens under it)
+        self._bytes_lock = threading.Lock()  # the queue size only: never held during I/O
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._queued_bytes = 0
         self._max_queue_bytes = max_queue_bytes
@@ -305,7 +306,7 @@ class BagWriter:
         if self._queued_bytes + size > self._max_queue_bytes:
             self.dropped += 1
             return False
-        with self._lock:
+        with self._bytes_lock:
             self._queued_bytes += size
         self._queue.put((topic, bytes(cdr_bytes), int(log_time_ns),
                          int(log_time_ns if publish_time_ns is None else publish_time_ns)))
@@ -407,8 +408,9 @@ class BagWriter:
 
     def _write_one(self, topic: str, data: bytes, log_time: int, publish_time: int) -> None:
         info = self._topics[topic]
-        with self._lock:
+        with self._bytes_lock:
             self._queued_bytes -= len(data)
+        with self._lock:
             self._mcap.add_message(info.channel_id, log_time, data, publish_time,
                                    sequence=info.sequence)
         info.sequence += 1
