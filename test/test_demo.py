@@ -8,6 +8,7 @@ what it leaves behind.
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -27,12 +28,17 @@ def run_demo(out: Path, *extra: str, timeout: float = 120.0) -> subprocess.Compl
     env = dict(os.environ, PYTHONUNBUFFERED='1', MPLBACKEND='Agg')
     cmd = [sys.executable, '-m', 'tyre_ros.cli', 'demo', '--out', str(out), '--duration', '2',
            *extra]
+    # its own process group: on a timeout the demo's tyre_node child is killed with it
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env, cwd=REPO, start_new_session=True)
     try:
-        return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env,
-                              cwd=REPO)
-    except subprocess.TimeoutExpired as exc:  # subprocess.run kills the child
-        pytest.fail(f'demo did not finish within {timeout} s\nstdout:\n{exc.stdout}\n'
-                    f'stderr:\n{exc.stderr}')
+        stdout, stderr = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        stdout, stderr = proc.communicate()
+        pytest.fail(f'demo did not finish within {timeout} s\nstdout:\n{stdout}\n'
+                    f'stderr:\n{stderr}')
+    return subprocess.CompletedProcess(cmd, proc.returncode, stdout, stderr)
 
 
 def check_run(out: Path, proc: subprocess.CompletedProcess) -> None:

@@ -28,6 +28,7 @@ from test_node_support import PARAMS, REPO, NodeProcess, Tester, stamp_ns  # noq
 from tyre_ros.bag import BagWriter, QosProfile, open_bag  # noqa: E402
 from tyre_ros.config import load_brush_params  # noqa: E402
 from tyre_ros.core.conventions import Status  # noqa: E402
+from tyre_ros.replay.compare import compare_with_recorded  # noqa: E402
 from tyre_ros.replay.engine import run_replay  # noqa: E402
 from tyre_ros.replay.inputs import resolve  # noqa: E402
 from tyre_ros.tools.play import play  # noqa: E402
@@ -77,6 +78,12 @@ def offline(bag_path: Path):  # noqa: ANN201 - a Replay
         return run_replay(bag, resolve(bag), overrides=overrides)
 
 
+def node_counts(bag_path: Path) -> dict[str, int]:
+    with open_bag(bag_path) as bag:
+        return {t: i.message_count for t, i in bag.topics.items() if t.startswith(NS)
+                and i.message_count}
+
+
 @pytest.fixture(scope='module')
 def recording(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, list[int]]]:
     path = tmp_path_factory.mktemp('play') / 'rec'
@@ -89,18 +96,25 @@ def test_play_with_clock_into_a_sim_time_node_matches_the_replay(
     replay = offline(bag_path)
     ok = {w: replay.wheels[w].column('status') == Status.OK for w in WHEELS}
     assert int((~ok['fl']).sum()) == 1 and bool(ok['rr'].all())
+    # the node records too: on a failure, its bag tells which link lost what
     proc = NodeProcess(tmp_path, NS, extra=['-p', 'use_sim_time:=true',
-                                            '-p', 'qos.reliability:=reliable'])
+                                            '-p', 'qos.reliability:=reliable',
+                                            '-p', f'record.path:={tmp_path / "node_rec"}'])
     t = Tester('play_listener')
     player = None
     try:
+        t.publishers(NS, WHEELS)
         t.listen(NS, WHEELS)
-        t.wait_discovery()   # the node is up: its wrench publishers matched our listeners
+        t.wait_discovery()
+        # one tick end to end per wheel (stamped 0: no /clock yet): both sides of the
+        # node -> listener links are matched before play starts; play itself waits (up to
+        # --delay) for its publishers to be matched
+        t.warm_up(WHEELS)
         env = dict(os.environ, PYTHONUNBUFFERED='1')
         with open(tmp_path / 'play.stderr', 'wb') as err:
             player = subprocess.Popen(
                 [sys.executable, '-m', 'tyre_ros.cli', 'play', str(bag_path), '--clock',
-                 '--delay', '2', '--topics', *input_topics()],
+                 '--delay', '20', '--topics', *input_topics()],
                 stdout=subprocess.DEVNULL, stderr=err, env=env, cwd=REPO)
             assert t.spin_until(lambda: player.poll() is not None, 60.0), 'play hung'
         want = {w: int(ok[w].sum()) for w in WHEELS}
@@ -116,23 +130,43 @@ def test_play_with_clock_into_a_sim_time_node_matches_the_replay(
     assert player.returncode == 0, play_err
     assert f'published {len(input_topics()) * N_TICKS} messages' in play_err
     assert rc == 0 and 'Traceback' not in proc.stderr(), proc.stderr()
+    with open_bag(bag_path) as bag:
+        log_times = {m.log_time_ns for m in bag.messages()}
+    exact = 0
     for w in WHEELS:
         data = replay.wheels[w]
         live = t.wrenches[w]
         # no DDS loss is allowed for: reliable inputs, the node up before play starts
-        assert len(live) == want[w], (w, len(live), want[w], [(stamp_ns(m) - T0) / TICK for m in live], proc.stderr(), play_err)
-        stamps = [stamp_ns(m) for m in live]
-        # use_sim_time + --clock: a wrench is stamped with the bag time of the input that
-        # completed its tick (fz), exactly as the offline replay decides
-        assert stamps == data.t_ns[ok[w]].tolist()
-        completing = [fz_times[w][i] for i in range(N_TICKS)
-                      if not (w == 'fl' and i == INVALID_TICK)]
-        assert stamps == completing
+        assert len(live) == want[w], (w, len(live), want[w], node_counts(tmp_path / 'node_rec'))
+        # same samples, same order: the forces equal the offline replay's bit for bit
         got = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z,
                          m.wrench.torque.z] for m in live])
         mine = np.column_stack([data.column('fx')[ok[w]], data.column('fy')[ok[w]],
                                 data.inputs['fz'][ok[w]], data.column('mz')[ok[w]]])
         assert np.array_equal(got, mine)
+        # use_sim_time + --clock: every stamp is a bag time from /clock (never wall time),
+        # in order; it is the log time of the input that completed the tick (fz), as the
+        # offline replay decides, whenever the node keeps up with the player. Not asserted
+        # per sample: rclpy's /clock subscription keeps only the latest message (depth 1,
+        # best effort), so a node that falls a few ms behind reads a later bag time.
+        stamps = [stamp_ns(m) for m in live]
+        assert set(stamps) <= log_times
+        assert stamps == sorted(stamps)
+        completing = [fz_times[w][i] for i in range(N_TICKS)
+                      if not (w == 'fl' and i == INVALID_TICK)]
+        assert completing == data.t_ns[ok[w]].tolist()
+        exact += sum(a == b for a, b in zip(stamps, completing, strict=True))
+    assert exact > 0
+    # what the node saw under sim time (its own recording, sim receive times) replays to
+    # exactly the wrenches it published live, stamps included
+    with open_bag(tmp_path / 'node_rec') as bag:
+        node_replay = run_replay(bag, resolve(bag, wheels=WHEELS, namespace=NS))
+        comparison = compare_with_recorded(bag, node_replay)
+    assert comparison.identical, comparison.text()
+    for w in WHEELS:
+        wheel = node_replay.wheels[w]
+        mine_t = wheel.t_ns[wheel.column('status') == Status.OK].tolist()
+        assert mine_t[-len(t.wrenches[w]):] == [stamp_ns(m) for m in t.wrenches[w]]
 
 
 def test_rate_two_plays_in_about_half_the_time(

@@ -86,7 +86,14 @@ def play(bag_path: str, *, rate: float = 1.0, clock: bool = False,
             pubs[name] = node.create_publisher(cls, name, _qos(info.qos_profiles))
         clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, QoSProfile(depth=100)) \
             if clock else None
-        time.sleep(max(delay, 0.0))
+        # up to ``delay`` for every publisher to be matched (a blind sleep lost the first
+        # seconds of a bag when discovery was slow), then a moment for the subscriber side
+        waiting = [*pubs.values(), *([clock_pub] if clock_pub is not None else [])]
+        deadline = time.monotonic() + max(delay, 0.0)
+        while time.monotonic() < deadline and not all(
+                p.get_subscription_count() > 0 for p in waiting):
+            time.sleep(0.02)
+        time.sleep(max(0.0, min(0.2, deadline - time.monotonic())))
         count = 0
         start_wall = time.monotonic()
         start_bag: int | None = None
