@@ -128,9 +128,17 @@ def run_executor(executor: str, rates: list[float], duration: float,
             while pub.poll() is None:
                 ex.spin_once(timeout_sec=0.05)
                 cpu_samples.append((time.time_ns(), _cpu_s(node_proc.pid)))
-            tail = time.monotonic() + 0.5
-            while time.monotonic() < tail:
-                ex.spin_once(timeout_sec=0.05)
+            # drain: until nothing new arrives for 0.5 s (at most 3 s), so that wrenches
+            # still queued in the receiver are not counted as lost
+            hard_end = time.monotonic() + 3.0
+            quiet_end = time.monotonic() + 0.5
+            count = sum(len(v) for v in received.values())
+            while time.monotonic() < min(quiet_end, hard_end):
+                ex.spin_once(timeout_sec=0.02)
+                now_count = sum(len(v) for v in received.values())
+                if now_count != count:
+                    count = now_count
+                    quiet_end = time.monotonic() + 0.5
             if pub.returncode != 0:
                 raise SystemExit(f'publisher failed ({pub.returncode})')
             data = json.loads(Path(out).read_text())
