@@ -13,44 +13,25 @@ time of one 4-sample call (one car), in microseconds. Targets: >= 2 M points/s, 
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
-from collections.abc import Callable
+import os
+import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from tyre_ros.core.magic_formula import evaluate_mf
-from tyre_ros.core.tir import load_tir
+sys.path.insert(0, os.path.dirname(__file__))
+from common import best_of, per_call_us, random_states  # noqa: E402
+
+from tyre_ros.core.magic_formula import evaluate_mf  # noqa: E402
+from tyre_ros.core.tir import load_tir  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_TIR = REPO / 'config' / 'tyres' / 'pacejka2012_205_60R15.tir'
 
 
 def _states(n: int, seed: int) -> dict[str, Any]:
-    rng = np.random.default_rng(seed)
-    return {'vx': rng.uniform(1.0, 40.0, n), 'slip': rng.uniform(-0.3, 0.3, n),
-            'alpha': rng.uniform(-0.3, 0.3, n), 'fz': rng.uniform(500.0, 8000.0, n)}
-
-
-def _wall(fn: Callable[[], object], repeat: int) -> tuple[float, float]:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times), statistics.median(times)
-
-
-def _per_call_us(fn: Callable[[], object], calls: int, rounds: int) -> float:
-    results = []
-    for _ in range(rounds):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        results.append((time.perf_counter() - t0) / calls * 1e6)
-    return statistics.median(results)
+    return random_states(n, seed, slip_range=0.3)
 
 
 def main() -> None:
@@ -69,14 +50,14 @@ def main() -> None:
     four = _states(4, seed=1)
     rows: list[tuple[str, float, float, float]] = []
 
-    best, med = _wall(lambda: evaluate_mf(tyre, **big), args.repeat)
-    us = _per_call_us(lambda: evaluate_mf(tyre, **four), args.calls, args.rounds)
+    best, med = best_of(lambda: evaluate_mf(tyre, **big), args.repeat)
+    us = per_call_us(lambda: evaluate_mf(tyre, **four), args.calls, args.rounds)
     rows.append(('evaluate_mf (camber, pressure scalar)', args.points / med / 1e6,
                  args.points / best / 1e6, us))
-    best, med = _wall(lambda: evaluate_mf(tyre, camber=camber, pressure=pressure, **big),
+    best, med = best_of(lambda: evaluate_mf(tyre, camber=camber, pressure=pressure, **big),
                       args.repeat)
     four_c: dict[str, Any] = dict(four, camber=np.full(4, 0.01), pressure=np.full(4, pressure[0]))
-    us = _per_call_us(lambda: evaluate_mf(tyre, **four_c), args.calls, args.rounds)
+    us = per_call_us(lambda: evaluate_mf(tyre, **four_c), args.calls, args.rounds)
     rows.append(('evaluate_mf (every input an array)', args.points / med / 1e6,
                  args.points / best / 1e6, us))
     try:
@@ -85,8 +66,8 @@ def main() -> None:
         note = 'brush model not importable: skipped'
     else:
         params = BrushParams()
-        best, med = _wall(lambda: evaluate_brush(params, **big), args.repeat)
-        us = _per_call_us(lambda: evaluate_brush(params, **four), args.calls, args.rounds)
+        best, med = best_of(lambda: evaluate_brush(params, **big), args.repeat)
+        us = per_call_us(lambda: evaluate_brush(params, **four), args.calls, args.rounds)
         rows.append(('evaluate_brush (same states)', args.points / med / 1e6,
                      args.points / best / 1e6, us))
         note = ''

@@ -9,10 +9,10 @@ from collections.abc import Callable
 import numpy as np
 
 
-def random_states(n: int, seed: int = 0) -> dict[str, np.ndarray]:
+def random_states(n: int, seed: int = 0, slip_range: float = 1.0) -> dict[str, np.ndarray]:
     """Random valid wheel states: speed, slip, slip angle and load (SI, MODEL.md §1)."""
     rng = np.random.default_rng(seed)
-    return {'vx': rng.uniform(1.0, 40.0, n), 'slip': rng.uniform(-1.0, 1.0, n),
+    return {'vx': rng.uniform(1.0, 40.0, n), 'slip': rng.uniform(-slip_range, slip_range, n),
             'alpha': rng.uniform(-0.3, 0.3, n), 'fz': rng.uniform(500.0, 8000.0, n)}
 
 

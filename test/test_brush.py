@@ -311,3 +311,16 @@ def test_explicit_paths_and_batch_invariance_of_the_scalar_path() -> None:
     assert empty.fx.shape == (0,)
     with pytest.raises(ValueError, match='path'):
         evaluate_brush(P, vx=1.0, slip=0.0, alpha=0.0, fz=1.0, path='fast')
+
+
+def test_list_inputs_take_the_same_path_as_arrays() -> None:
+    rng = np.random.default_rng(12)
+    inputs = random_inputs(rng, 6)
+    inputs['fz'][2] = -1.0
+    inputs['slip'][3] = np.nan
+    from_arrays = evaluate_brush(P, **inputs)
+    from_lists = evaluate_brush(P, **{k: v.tolist() for k, v in inputs.items()})
+    for name, col in from_arrays.columns().items():
+        np.testing.assert_array_equal(getattr(from_lists, name), col, err_msg=name)
+    mixed = evaluate_brush(P, vx=[20.0, 10.0], slip=0.01, alpha=[0.0, 0.1], fz=4000.0)
+    assert mixed.fx.shape == (2,)

@@ -27,6 +27,7 @@ forces.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Final, NamedTuple
 
@@ -123,10 +124,15 @@ def evaluate_brush(params: BrushParams, *, vx: ArrayLike, slip: ArrayLike, alpha
     relative but not bit for bit (numpy's SIMD ``tan`` is not libm's), so a replay that
     must reproduce a node's output exactly asks for the path the node used.
     """
-    flat, shape = _flatten((vx, slip, alpha, fz))
-    n = flat[0].size
     if path not in PATHS:
         raise ValueError(f'path {path!r} is not one of {", ".join(PATHS)}')
+    inputs = (vx, slip, alpha, fz)
+    if path != 'vector' and all(isinstance(v, list) for v in inputs):
+        lists = [v for v in inputs if isinstance(v, list)]
+        if 0 < len(lists[0]) <= SMALL_BATCH and len({len(v) for v in lists}) == 1:
+            return _small_rows(params, lists, (len(lists[0]),))  # the node's call
+    flat, shape = _flatten(inputs)
+    n = flat[0].size
     if n and (path == 'scalar' or (path == 'auto' and n <= SMALL_BATCH)):
         return _small_batch(params, flat, shape)
     return _vector_batch(params, flat, shape)
@@ -161,9 +167,15 @@ def _flatten(inputs: tuple[ArrayLike, ...]) -> tuple[list[FloatArray], tuple[int
 def _small_batch(params: BrushParams, flat: list[FloatArray],
                  shape: tuple[int, ...]) -> BrushResult:
     """The scalar path over a few samples, packed into arrays of ``shape``."""
-    n = flat[0].size
-    cols = [v.tolist() for v in flat]
-    rows = [_scalar(params, *sample) for sample in zip(*cols, strict=True)]
+    return _small_rows(params, [v.tolist() for v in flat], shape)
+
+
+def _small_rows(params: BrushParams, cols: Sequence[list[float]],
+                shape: tuple[int, ...]) -> BrushResult:
+    """The scalar path over equal-length lists of samples."""
+    n = len(cols[0])
+    rows = [_scalar(params, float(v), float(s), float(a), float(f))
+            for v, s, a, f in zip(*cols, strict=True)]
     table = np.array(rows, dtype=np.float64).reshape(n, _N_OUT).T
     if shape != (n,):
         table = table.reshape((_N_OUT, *shape))
