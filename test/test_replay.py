@@ -222,3 +222,30 @@ def test_diagnostic_array_encoder_matches_rclpy() -> None:
                                    values=[KeyValue(key=k, value=x) for k, x in v])
                   for lv, n, m, h, v in statuses]
     assert len(serialize_message(ref)) == len(raw)
+
+
+def test_comparison_pairs_repeated_stamps_in_order(tmp_path: Path) -> None:
+    """Under a coarse or simulated clock several samples share a stamp: the comparison
+    must pair them in order, and must still notice a difference."""
+    states = _states(30)
+    with BagWriter(tmp_path / 'rec') as writer:
+        for wheel in states:
+            for name in states[wheel]:
+                writer.add_topic(f'{NS}/{wheel}/{name}', 'std_msgs/msg/Float64')
+        for i in range(30):
+            t = T0 + (i // 5) * TICK          # five ticks per clock value
+            for wheel, inputs in states.items():
+                for name, values in inputs.items():
+                    writer.write(f'{NS}/{wheel}/{name}',
+                                 serialize_message(Float64(data=float(values[i]))), t)
+    from tyre_ros.replay.compare import compare_with_recorded
+    with open_bag(tmp_path / 'rec') as bag:
+        replay = run_replay(bag, resolve(bag))
+    assert replay.wheels['fl'].t_ns.size == 30
+    write_bag(replay, tmp_path / 'out')
+    with open_bag(tmp_path / 'out') as out:
+        same = compare_with_recorded(out, replay)
+        assert same.identical, same.text()
+        with open_bag(tmp_path / 'rec') as bag:
+            other = run_replay(bag, resolve(bag), overrides={'brush.mu_x0': 0.5})
+        assert not compare_with_recorded(out, other).identical

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,13 +71,17 @@ def compare_with_recorded(bag: Bag, replay: Replay) -> Comparison:
                                 np.maximum(data.inputs['fz'][ok], 0.0),
                                 data.column('mx')[ok], data.column('my')[ok],
                                 data.column('mz')[ok]])
-        index = {int(t): i for i, t in enumerate(mine_t.tolist())}
+        # stamps may repeat (a coarse or simulated clock): pair equal stamps in order
+        index: dict[int, deque[int]] = {}
+        for i, t in enumerate(mine_t.tolist()):
+            index.setdefault(int(t), deque()).append(i)
         matched = identical = 0
         worst = 0.0
         for j, t in enumerate(stamps.tolist()):
-            i = index.get(int(t))
-            if i is None:
+            queue = index.get(int(t))
+            if not queue:
                 continue
+            i = queue.popleft()
             matched += 1
             diff = np.abs(mine[i] - recorded[j])
             worst = max(worst, float(np.max(diff)))

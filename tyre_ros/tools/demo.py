@@ -117,11 +117,8 @@ def _report(out: Path, record: Path, manoeuvre: Any, received: dict[str, Any],
         w = replay.wheels[cmp.wheel]
         live = received[cmp.wheel]
         ok = w.column('status') == Status.OK
-        replay_by_t = {int(t): i for i, t in enumerate(w.t_ns.tolist())}
         fx, fy = w.column('fx'), w.column('fy')
-        equal = sum(1 for t, v in zip(live.t_ns, live.values, strict=True)
-                    if t in replay_by_t and v[0] == fx[replay_by_t[t]]
-                    and v[1] == fy[replay_by_t[t]])
+        equal = _equal_in_order(live.t_ns, live.values, w.t_ns[ok], fx[ok], fy[ok])
         all_live_equal &= equal == len(live.t_ns) == int(ok.sum())
         adhesion = w.column('adhesion_fraction')
         dry = adhesion[w.segment == 0]
@@ -143,6 +140,22 @@ def _report(out: Path, record: Path, manoeuvre: Any, received: dict[str, Any],
         for path in _plots(out, manoeuvre, replay, received, changed_at):
             print(f'  plot: {path}')
     return 0 if verdict else 1
+
+
+def _equal_in_order(live_t: list[int], live_values: list[tuple[float, ...]],
+                    t_ns: Any, fx: Any, fy: Any) -> int:
+    """How many live wrenches equal the replay's sample of the same stamp (pairing equal
+    stamps in order) in Fx and Fy, bit for bit."""
+    by_t: dict[int, list[int]] = {}
+    for i, t in enumerate(t_ns.tolist()):
+        by_t.setdefault(int(t), []).append(i)
+    equal = 0
+    for t, v in zip(live_t, live_values, strict=True):
+        candidates = by_t.get(int(t))
+        if candidates:
+            i = candidates.pop(0)
+            equal += int(v[0] == fx[i] and v[1] == fy[i])
+    return equal
 
 
 def _plots(out: Path, manoeuvre: Any, replay: Any, received: dict[str, Any],
