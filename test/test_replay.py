@@ -249,3 +249,25 @@ def test_comparison_pairs_repeated_stamps_in_order(tmp_path: Path) -> None:
         with open_bag(tmp_path / 'rec') as bag:
             other = run_replay(bag, resolve(bag), overrides={'brush.mu_x0': 0.5})
         assert not compare_with_recorded(out, other).identical
+
+
+def test_single_message_encoders_match_rclpy() -> None:
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.serialization import deserialize_message
+
+    from tyre_ros.bag.cdr_write import WrenchStampedEncoder, float64_value, wrench_stamped_batch
+    for frame in ('fl_contact', 'a', '', 'x' * 13):
+        enc = WrenchStampedEncoder(frame)
+        raw = enc.encode(T0 + 99, 1.5, -2.0, 3.0, 0.0, -0.0, 7.25)
+        assert raw == wrench_stamped_batch([T0 + 99], frame, [[1.5], [-2.0], [3.0], [0.0],
+                                                              [-0.0], [7.25]])[0]
+        msg = deserialize_message(raw, WrenchStamped)
+        assert msg.header.frame_id == frame and msg.wrench.torque.z == 7.25
+        assert msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec == T0 + 99
+    for value in (0.0, -1.5, 1e300, float('inf')):
+        assert float64_value(serialize_message(Float64(data=value))) == value
+    assert np.isnan(float64_value(serialize_message(Float64(data=float('nan')))))
+    big_endian = b'\x00\x00\x00\x00' + np.array([2.5], dtype='>f8').tobytes()
+    assert float64_value(big_endian) == 2.5
+    with pytest.raises(ValueError, match='12 bytes'):
+        float64_value(b'\x00\x01\x00\x00')

@@ -41,8 +41,9 @@ class BagRecorder:
         self._writer.add_topic(topic, msg_type, QosProfile(depth=qos.depth,
                                                            reliability=reliability))
 
-    def on_input(self, topic: str, msg: Any, t_ns: int) -> None:
-        self._writer.write(topic, serialize_message(msg), t_ns)
+    def on_input(self, topic: str, raw: bytes, t_ns: int) -> None:
+        """An input as received (serialized)."""
+        self._writer.write(topic, raw, t_ns)
 
     def on_output(self, topic: str, raw: bytes, t_ns: int) -> None:
         """A published message, as the serialized bytes that were published."""

@@ -34,7 +34,7 @@ from tyre_ros.core.models import TyreModel
 from tyre_ros.core.sync import ALL_INPUTS, InputSync, Sample
 from tyre_ros.node import ros_params
 from tyre_ros.node.diagnostics import WheelCounters, wheel_status
-from tyre_ros.node.messages import PatchMessage, fill_wrench, new_wrench
+from tyre_ros.node.messages import PatchEncoder, WrenchStampedEncoder, float64_value
 
 NODE_NAME: Final[str] = 'tyre_node'
 DIAGNOSTICS_PERIOD: Final[float] = 1.0  #: s
@@ -47,7 +47,7 @@ class Recorder(Protocol):
     """What the node calls to record traffic (see ``open_recorder``)."""
 
     def add_topic(self, topic: str, msg_type: str, qos: QoSProfile) -> None: ...
-    def on_input(self, topic: str, msg: Any, t_ns: int) -> None: ...
+    def on_input(self, topic: str, raw: bytes, t_ns: int) -> None: ...
     def on_output(self, topic: str, raw: bytes, t_ns: int) -> None: ...
     def on_parameters(self, node: str, values: dict[str, Any], *, new: bool,
                       t_ns: int) -> None: ...
@@ -90,8 +90,8 @@ class TyreNode(Node):
         self._input_qos = qos
         self._wrench_pub: dict[str, Publisher] = {}
         self._patch_pub: dict[str, Publisher] = {}
-        self._wrench_msg: dict[str, WrenchStamped] = {}
-        self._patch_msg: dict[str, PatchMessage] = {}
+        self._wrench_enc: dict[str, WrenchStampedEncoder] = {}
+        self._patch_enc: dict[str, PatchEncoder] = {}
         self._subscriptions_by_input: dict[tuple[str, str], Any] = {}
         for wheel in self._wheels:
             frame = self._frame_id(wheel)
@@ -99,8 +99,8 @@ class TyreNode(Node):
                 WrenchStamped, f'{wheel}/wrench', OUTPUT_QOS)
             self._patch_pub[wheel] = self.create_publisher(
                 DiagnosticArray, f'{wheel}/patch', OUTPUT_QOS)
-            self._wrench_msg[wheel] = new_wrench(frame)
-            self._patch_msg[wheel] = PatchMessage(
+            self._wrench_enc[wheel] = WrenchStampedEncoder(frame)
+            self._patch_enc[wheel] = PatchEncoder(
                 f'{self.get_name()}: {wheel} patch', wheel, frame)
             for name in ALL_INPUTS:
                 self._subscribe(wheel, name, qos)
@@ -125,25 +125,33 @@ class TyreNode(Node):
     def _subscribe(self, wheel: str, name: str, qos: QoSProfile) -> None:
         topic = f'{wheel}/{name}'
 
-        def on_message(msg: Float64) -> None:
-            self._on_input(wheel, name, msg)
+        def on_message(raw: bytes) -> None:
+            self._on_input(wheel, name, raw)
 
         def on_incompatible(info: QoSRequestedIncompatibleQoSInfo) -> None:
             self._on_incompatible_qos(wheel, topic, info)
 
         events = SubscriptionEventCallbacks(incompatible_qos=on_incompatible)
+        # raw: the CDR bytes, decoded with struct (rclpy's deserialization costs ~4 us
+        # per message) and recorded as received
         sub = self.create_subscription(Float64, topic, on_message, qos,
-                                       event_callbacks=events)
+                                       event_callbacks=events, raw=True)
         self._subscriptions_by_input[(wheel, name)] = sub
 
-    def _on_input(self, wheel: str, name: str, msg: Float64) -> None:
-        """The single entry point of every input message."""
+    def _on_input(self, wheel: str, name: str, raw: bytes) -> None:
+        """The single entry point of every input message (serialized Float64)."""
         t_ns = self._node_clock.now().nanoseconds
         recorder = self._recorder
         if recorder is not None:
-            recorder.on_input(self._subscriptions_by_input[(wheel, name)].topic_name, msg,
+            recorder.on_input(self._subscriptions_by_input[(wheel, name)].topic_name, raw,
                               t_ns)
-        sample = self._sync.feed(wheel, name, msg.data, t_ns)
+        try:
+            value = float64_value(raw)
+        except ValueError as exc:  # cannot come from a typed DDS topic; never crash on it
+            self.get_logger().warning(f'{wheel}/{name}: {exc}; taken as NaN',
+                                      throttle_duration_sec=5.0)
+            value = float('nan')
+        sample = self._sync.feed(wheel, name, value, t_ns)
         if sample is not None:
             self._compute((sample,))
 
@@ -192,28 +200,25 @@ class TyreNode(Node):
                 counters.count_invalid(code)
                 continue
             fz = s.fz if s.fz > 0.0 else 0.0
-            msg = fill_wrench(self._wrench_msg[wheel], s.t_ns, fx[i], fy[i], fz, mx[i], my[i],
-                              mz[i])
-            self._publish(self._wrench_pub[wheel], msg, s.t_ns)
+            raw = self._wrench_enc[wheel].encode(s.t_ns, fx[i], fy[i], fz, mx[i], my[i],
+                                                 mz[i])
+            self._publish_raw(self._wrench_pub[wheel], raw, s.t_ns)
             counters.published += 1
             if patch_every:
                 n = self._patch_count[wheel] + 1
                 self._patch_count[wheel] = n
                 if n % patch_every == 0:
-                    patch = self._patch_msg[wheel].fill(s.t_ns, result.patch_columns(), i,
-                                                        model.kind)
-                    self._publish(self._patch_pub[wheel], patch, s.t_ns)
+                    patch = self._patch_enc[wheel].encode(s.t_ns, result.patch_columns(), i,
+                                                          model.kind)
+                    self._publish_raw(self._patch_pub[wheel], patch, s.t_ns)
 
-    def _publish(self, publisher: Publisher, msg: Any, t_ns: int) -> None:
-        """The single exit point of every published message (serialized once when
-        recording: the recorded bytes are the published ones)."""
-        recorder = self._recorder
-        if recorder is None:
-            publisher.publish(msg)
-            return
-        raw = serialize_message(msg)
+    def _publish_raw(self, publisher: Publisher, raw: bytes, t_ns: int) -> None:
+        """The single exit point of every published message: CDR bytes, published and (when
+        recording) recorded as they are."""
         publisher.publish(raw)
-        recorder.on_output(publisher.topic_name, raw, t_ns)
+        recorder = self._recorder
+        if recorder is not None:
+            recorder.on_output(publisher.topic_name, raw, t_ns)
 
     def _publish_diagnostics(self) -> None:
         t_ns = self._node_clock.now().nanoseconds
@@ -229,7 +234,7 @@ class TyreNode(Node):
         msg.header.stamp.sec = t_ns // 1_000_000_000
         msg.header.stamp.nanosec = t_ns % 1_000_000_000
         msg.status = statuses
-        self._publish(self._diag_pub, msg, t_ns)
+        self._publish_raw(self._diag_pub, serialize_message(msg), t_ns)
 
     # --- parameters -------------------------------------------------------------------------
 
@@ -279,8 +284,8 @@ class TyreNode(Node):
         if 'frame_id_template' in changed:
             for wheel in self._wheels:
                 frame = self._frame_id(wheel)
-                self._wrench_msg[wheel].header.frame_id = frame
-                self._patch_msg[wheel].set_frame_id(frame)
+                self._wrench_enc[wheel] = WrenchStampedEncoder(frame)
+                self._patch_enc[wheel].frame_id = frame
         self.get_logger().info('parameters set: ' + ', '.join(
             f'{p.name}={p.value!r}' for p in params))
         return SetParametersResult(successful=True)

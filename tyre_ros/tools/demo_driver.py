@@ -36,8 +36,9 @@ class DemoDriver(Node):
         self.pubs = {(w, n): self.create_publisher(Float64, f'{namespace}/{w}/{n}', qos)
                      for w in wheels for n in INPUTS}
         self.received = {w: Received() for w in wheels}
-        for w in wheels:
-            self.create_subscription(WrenchStamped, f'{namespace}/{w}/wrench',
+        self.wrench_topics = [f'{namespace}/{w}/wrench' for w in wheels]
+        for w, topic in zip(wheels, self.wrench_topics, strict=True):
+            self.create_subscription(WrenchStamped, topic,
                                      functools.partial(self._on_wrench, w), qos)
         self.params = AsyncParameterClient(self, f'{namespace}/tyre_node')
         self._msg = Float64()
@@ -51,8 +52,12 @@ class DemoDriver(Node):
     def wait_for_tyre_node(self, timeout: float = 20.0) -> None:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            connected = all(p.get_subscription_count() > 0 for p in self.pubs.values())
+            connected = (all(p.get_subscription_count() > 0 for p in self.pubs.values())
+                         and all(self.count_publishers(t) > 0 for t in self.wrench_topics))
             if connected and self.params.services_are_ready():
+                settle = time.monotonic() + 0.5   # let both ends finish matching
+                while time.monotonic() < settle:
+                    rclpy.spin_once(self, timeout_sec=0.05)
                 return
             rclpy.spin_once(self, timeout_sec=0.05)
         raise RuntimeError('tyre_node did not come up (no subscriptions or parameter '
