@@ -93,6 +93,7 @@ class TyreNode(Node):
         self._wrench_enc: dict[str, WrenchStampedEncoder] = {}
         self._patch_enc: dict[str, PatchEncoder] = {}
         self._subscriptions_by_input: dict[tuple[str, str], Any] = {}
+        self._topic_names: dict[Any, str] = {}
         for wheel in self._wheels:
             frame = self._frame_id(wheel)
             self._wrench_pub[wheel] = self.create_publisher(
@@ -105,6 +106,8 @@ class TyreNode(Node):
             for name in ALL_INPUTS:
                 self._subscribe(wheel, name, qos)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', OUTPUT_QOS)
+        for pub in [*self._wrench_pub.values(), *self._patch_pub.values(), self._diag_pub]:
+            self._topic_names[pub] = pub.topic_name
         if self._recorder is not None:
             self._recorder_topics()
             self._recorder.on_parameters(self.get_fully_qualified_name(), dict(values),
@@ -137,14 +140,14 @@ class TyreNode(Node):
         sub = self.create_subscription(Float64, topic, on_message, qos,
                                        event_callbacks=events, raw=True)
         self._subscriptions_by_input[(wheel, name)] = sub
+        self._topic_names[(wheel, name)] = sub.topic_name  # resolved once, not per message
 
     def _on_input(self, wheel: str, name: str, raw: bytes) -> None:
         """The single entry point of every input message (serialized Float64)."""
         t_ns = self._node_clock.now().nanoseconds
         recorder = self._recorder
         if recorder is not None:
-            recorder.on_input(self._subscriptions_by_input[(wheel, name)].topic_name, raw,
-                              t_ns)
+            recorder.on_input(self._topic_names[(wheel, name)], raw, t_ns)
         try:
             value = float64_value(raw)
         except ValueError as exc:  # cannot come from a typed DDS topic; never crash on it
@@ -218,7 +221,7 @@ class TyreNode(Node):
         publisher.publish(raw)
         recorder = self._recorder
         if recorder is not None:
-            recorder.on_output(publisher.topic_name, raw, t_ns)
+            recorder.on_output(self._topic_names[publisher], raw, t_ns)
 
     def _publish_diagnostics(self) -> None:
         t_ns = self._node_clock.now().nanoseconds
