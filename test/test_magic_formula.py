@@ -498,3 +498,17 @@ def test_scalar_path_is_batch_invariant_for_exact_replay() -> None:
             assert getattr(one, name)[0] == getattr(whole, name)[i], name
     vector = evaluate_mf(tyre, **inputs, path='vector')
     np.testing.assert_allclose(vector.fx, whole.fx, rtol=1e-10, atol=1e-8)
+
+
+def test_clip_mode_leaves_airborne_samples_alone_on_both_paths() -> None:
+    """Found by the property test above: in 'clip' mode the numpy path clipped the slip of
+    an airborne sample (changing omega and Re) when another sample was out of range."""
+    tyre = _TYRES[0]
+    rows = [(0.0, 0.0, 0.0, 1.0, 0.0, 1e5)] * 8 + [(1.0, 1.5, 0.0, 0.0, 0.0, 1e5)]
+    cols = [np.array(c) for c in zip(*rows, strict=True)]
+    scalar = evaluate_mf(tyre, *cols, range_mode='clip', path='scalar')
+    vector = evaluate_mf(tyre, *cols, range_mode='clip', path='vector')
+    for name in OUTPUT_FIELDS:
+        np.testing.assert_allclose(getattr(scalar, name), getattr(vector, name), rtol=1e-11,
+                                   atol=1e-9, equal_nan=True, err_msg=name)
+    assert not vector.clipped[-1] and scalar.status[-1] == vector.status[-1]

@@ -724,12 +724,14 @@ def _chunk_np(core: Core, lim: dict[str, float], arrays: list[Num], low_speed: b
     out_r = np.logical_and(out_r, valid) if any_air or anybad else out_r
     any_oor = bool(np.any(out_r))
     if range_mode == 'clip' and any_oor:
-        slip = np.clip(slip, lim['KPUMIN'], lim['KPUMAX'])
-        alpha = np.clip(alpha, lim['ALPMIN'], lim['ALPMAX'])
-        camber = np.clip(camber, lim['CAMMIN'], lim['CAMMAX'])
-        fz = np.minimum(fz, lim['FZMAX'])
+        # only the samples flagged out of range (never airborne or invalid ones: as the
+        # scalar path does)
+        slip = np.where(out_r, np.clip(slip, lim['KPUMIN'], lim['KPUMAX']), slip)
+        alpha = np.where(out_r, np.clip(alpha, lim['ALPMIN'], lim['ALPMAX']), alpha)
+        camber = np.where(out_r, np.clip(camber, lim['CAMMIN'], lim['CAMMAX']), camber)
+        fz = np.where(out_r, np.minimum(fz, lim['FZMAX']), fz)
         if check_p:
-            press = np.clip(press, lim['PRESMIN'], lim['PRESMAX'])
+            press = np.where(out_r, np.clip(press, lim['PRESMIN'], lim['PRESMAX']), press)
         clipped[:] = out_r
     fzc = np.maximum(fz, 0.0) if any_air else fz
     vxlow = lim['VXLOW']

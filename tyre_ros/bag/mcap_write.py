@@ -1,0 +1,328 @@
+"""A small MCAP writer (https://mcap.dev/spec): standard library and ``zstandard`` only.
+
+It writes what :class:`tyre_ros.bag.writer.BagWriter` needs and nothing more: a chunked file
+(no compression or zstd) with message indexes, one Data End record carrying the data-section
+CRC, and a summary section (schemas, channels, statistics, chunk indexes, metadata indexes,
+summary offsets) closed by a footer with the summary CRC and the trailing magic.
+
+Schema and Channel records go into the chunk that is open when they are registered, ahead of
+any message that uses them (as the ``mcap`` and ``libmcap`` writers do), so every complete
+chunk in the file is self-describing; the summary repeats them. A chunk is closed when its
+uncompressed records exceed ``chunk_size`` bytes, on :meth:`McapWriter.flush` and on
+:meth:`McapWriter.finish`; its Chunk record and Message Index records are handed to the sink in
+one ``write`` call, so a process killed afterwards leaves every closed chunk readable.
+
+The sink only needs ``write`` and ``flush``; the writer counts the bytes itself (no ``tell``,
+no seeking), so a pipe or an unbuffered file descriptor wrapper works.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Mapping
+from typing import Final, Protocol
+
+import zstandard
+
+MAGIC: Final = b'\x89MCAP0\r\n'
+
+OP_HEADER: Final = 0x01
+OP_FOOTER: Final = 0x02
+OP_SCHEMA: Final = 0x03
+OP_CHANNEL: Final = 0x04
+OP_MESSAGE: Final = 0x05
+OP_CHUNK: Final = 0x06
+OP_MESSAGE_INDEX: Final = 0x07
+OP_CHUNK_INDEX: Final = 0x08
+OP_STATISTICS: Final = 0x0B
+OP_METADATA: Final = 0x0C
+OP_METADATA_INDEX: Final = 0x0D
+OP_SUMMARY_OFFSET: Final = 0x0E
+OP_DATA_END: Final = 0x0F
+
+COMPRESSION_NONE: Final = ''
+COMPRESSION_ZSTD: Final = 'zstd'
+COMPRESSIONS: Final = frozenset({COMPRESSION_NONE, COMPRESSION_ZSTD})
+DEFAULT_CHUNK_SIZE: Final = 1024 * 1024
+ZSTD_LEVEL: Final = 3  #: zstd's default level, what ``zstandard.compress`` uses
+LIBRARY: Final = 'tyre_ros.bag.mcap_write'
+
+_PREFIX = struct.Struct('<BQ')                    # opcode, record length
+_MESSAGE_HEAD = struct.Struct('<BQHIQQ')          # prefix + channel, sequence, log, publish
+_MESSAGE_FIXED = _MESSAGE_HEAD.size - _PREFIX.size  # 22
+_INDEX_ENTRY = struct.Struct('<QQ')               # log_time, offset in the chunk records
+_CHUNK_HEAD = struct.Struct('<BQQQQI')            # prefix + start, end, size, crc
+_FOOTER_HEAD = struct.Struct('<BQQQ')             # prefix + summary_start, summary_offset_start
+_U16, _U32, _U64 = struct.Struct('<H'), struct.Struct('<I'), struct.Struct('<Q')
+_U16_U64 = struct.Struct('<HQ')
+_CHUNK_INDEX_HEAD = struct.Struct('<QQQQ')        # start, end, chunk offset, chunk length
+_STATS_FIXED = struct.Struct('<QHIIIIQQ')
+_SUMMARY_OFFSET = struct.Struct('<BQQ')
+_FOOTER_BODY = _U64.size * 2 + _U32.size            # 20
+_U16_MAX, _U32_MAX = 0xFFFF, 0xFFFF_FFFF
+
+
+class Sink(Protocol):
+    """Where the bytes go: a binary file, a socket wrapper, ..."""
+
+    def write(self, data: bytes | bytearray, /) -> object:
+        """Take all of ``data`` (a short write is an error for this writer)."""
+
+    def flush(self) -> object:
+        """Push buffered bytes to the OS (called by flush() and finish())."""
+
+
+class McapError(ValueError):
+    """Misuse of the writer (unknown id, wrong order of calls, unsupported option)."""
+
+
+def _string(text: str) -> bytes:
+    raw = text.encode()
+    return _U32.pack(len(raw)) + raw
+
+
+def _str_map(items: Mapping[str, str]) -> bytes:
+    body = b''.join(_string(k) + _string(v) for k, v in items.items())
+    return _U32.pack(len(body)) + body
+
+
+def _record(opcode: int, body: bytes) -> bytes:
+    return _PREFIX.pack(opcode, len(body)) + body
+
+
+class McapWriter:
+    """Write one MCAP file to ``sink``; call :meth:`start` first and :meth:`finish` last.
+
+    :param sink: receives the file's bytes in order (never closed by the writer)
+    :param chunk_size: a chunk is closed once its uncompressed records exceed this many bytes
+    :param compression: :data:`COMPRESSION_ZSTD` or :data:`COMPRESSION_NONE`
+    """
+
+    def __init__(self, sink: Sink, *, chunk_size: int = DEFAULT_CHUNK_SIZE,
+                 compression: str = COMPRESSION_ZSTD) -> None:
+        if compression not in COMPRESSIONS:
+            raise McapError(f'unsupported chunk compression {compression!r}')
+        if chunk_size <= 0:
+            raise McapError('chunk_size must be > 0')
+        self._sink = sink
+        self._chunk_size = chunk_size
+        self._compression = compression
+        self._zstd = zstandard.ZstdCompressor(level=ZSTD_LEVEL) if compression else None
+        self._position = 0        # bytes handed to the sink
+        self._data_crc = 0        # CRC-32 of the data section written so far
+        self._started = False
+        self._finished = False
+        self._schemas: list[bytes] = []            # Schema records, id = index + 1
+        self._channels: dict[int, bytes] = {}      # id -> Channel record
+        self._channel_counts: dict[int, int] = {}  # messages per channel, closed chunks
+        self._chunk_indexes: list[bytes] = []
+        self._metadata_indexes: list[bytes] = []
+        self._message_count = 0                    # messages in closed chunks
+        self._start_time = 0
+        self._end_time = 0
+        # the open chunk
+        self._chunk = bytearray()
+        self._chunk_messages = 0
+        self._chunk_start = 0
+        self._chunk_end = 0
+        self._message_indexes: dict[int, bytearray] = {}  # channel id -> (log_time, offset)s
+
+    # -- counters ---------------------------------------------------------------------------
+    @property
+    def message_count(self) -> int:
+        """Messages added so far (closed chunks and the open one)."""
+        return self._message_count + self._chunk_messages
+
+    @property
+    def chunk_count(self) -> int:
+        """Chunks written to the sink so far."""
+        return len(self._chunk_indexes)
+
+    @property
+    def position(self) -> int:
+        """Bytes handed to the sink so far."""
+        return self._position
+
+    # -- writing ----------------------------------------------------------------------------
+    def start(self, profile: str = '', library: str = LIBRARY) -> None:
+        """Write the magic and the Header record."""
+        if self._started:
+            raise McapError('start() called twice')
+        self._started = True
+        self._write_data(MAGIC + _record(OP_HEADER, _string(profile) + _string(library)))
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        """Add a Schema record (into the open chunk); returns its id (1, 2, ...)."""
+        self._check_writing()
+        schema_id = len(self._schemas) + 1
+        if schema_id > _U16_MAX:
+            raise McapError('too many schemas (ids are 16-bit)')
+        record = _record(OP_SCHEMA, _U16.pack(schema_id) + _string(name) + _string(encoding)
+                         + _U32.pack(len(data)) + bytes(data))
+        self._schemas.append(record)
+        self._chunk += record
+        self._maybe_close_chunk()
+        return schema_id
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int,
+                         metadata: Mapping[str, str] | None = None) -> int:
+        """Add a Channel record (into the open chunk); returns its id (1, 2, ...).
+
+        ``schema_id`` 0 means a channel without schema.
+        """
+        self._check_writing()
+        if schema_id != 0 and not 1 <= schema_id <= len(self._schemas):
+            raise McapError(f'unknown schema id {schema_id}')
+        channel_id = len(self._channels) + 1
+        if channel_id > _U16_MAX:
+            raise McapError('too many channels (ids are 16-bit)')
+        record = _record(OP_CHANNEL, _U16.pack(channel_id) + _U16.pack(schema_id)
+                         + _string(topic) + _string(message_encoding)
+                         + _str_map(metadata or {}))
+        self._channels[channel_id] = record
+        self._chunk += record
+        self._maybe_close_chunk()
+        return channel_id
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
+                    sequence: int = 0) -> None:
+        """Append a Message record to the open chunk (closed when it exceeds chunk_size)."""
+        index = self._message_indexes.get(channel_id)
+        if index is None:
+            self._check_writing()
+            if channel_id not in self._channels:
+                raise McapError(f'unknown channel id {channel_id}')
+            index = self._message_indexes[channel_id] = bytearray()
+        chunk = self._chunk
+        index += _INDEX_ENTRY.pack(log_time, len(chunk))
+        chunk += _MESSAGE_HEAD.pack(OP_MESSAGE, _MESSAGE_FIXED + len(data), channel_id,
+                                    sequence, log_time, publish_time)
+        chunk += data
+        if self._chunk_messages:
+            if log_time < self._chunk_start:
+                self._chunk_start = log_time
+            elif log_time > self._chunk_end:
+                self._chunk_end = log_time
+        else:
+            self._chunk_start = self._chunk_end = log_time
+        self._chunk_messages += 1
+        if len(chunk) > self._chunk_size:
+            self._close_chunk()
+
+    def flush(self) -> None:
+        """Close the open chunk if it holds messages (chunk + message indexes), flush the sink.
+
+        Schema and Channel records registered since the last chunk wait for the next one
+        (the summary has them in any case).
+        """
+        self._check_writing()
+        self._close_chunk()
+        self._sink.flush()
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """Write a Metadata record to the data section (the open chunk stays open)."""
+        self._check_writing()
+        record = _record(OP_METADATA, _string(name) + _str_map(data))
+        self._metadata_indexes.append(_record(
+            OP_METADATA_INDEX, _U64.pack(self._position) + _U64.pack(len(record))
+            + _string(name)))
+        self._write_data(record)
+
+    def finish(self) -> None:
+        """Close the open chunk; write Data End, the summary, the footer and the magic.
+
+        The sink is flushed, not closed.
+        """
+        self._check_writing()
+        self._close_chunk()
+        self._write_data(_record(OP_DATA_END, _U32.pack(self._data_crc)))
+        self._finished = True
+        summary_start = self._position
+        summary = bytearray()
+        offsets = bytearray()
+        stats = (_STATS_FIXED.pack(self._message_count, len(self._schemas), len(self._channels),
+                                   0, len(self._metadata_indexes), len(self._chunk_indexes),
+                                   self._start_time, self._end_time)
+                 + _U32.pack(len(self._channel_counts) * _U16_U64.size)
+                 + b''.join(_U16_U64.pack(cid, n) for cid, n in self._channel_counts.items()))
+        groups = ((OP_SCHEMA, self._schemas), (OP_CHANNEL, list(self._channels.values())),
+                  (OP_STATISTICS, [_record(OP_STATISTICS, stats)]),
+                  (OP_CHUNK_INDEX, self._chunk_indexes),
+                  (OP_METADATA_INDEX, self._metadata_indexes))
+        for opcode, records in groups:
+            if not records:
+                continue
+            group_start = summary_start + len(summary)
+            for record in records:
+                summary += record
+            offsets += _record(OP_SUMMARY_OFFSET, _SUMMARY_OFFSET.pack(
+                opcode, group_start, summary_start + len(summary) - group_start))
+        summary_offset_start = summary_start + len(summary)
+        summary += offsets
+        footer_head = _FOOTER_HEAD.pack(OP_FOOTER, _FOOTER_BODY, summary_start,
+                                        summary_offset_start)
+        summary_crc = zlib.crc32(footer_head, zlib.crc32(summary))
+        self._write(summary + footer_head + _U32.pack(summary_crc) + MAGIC)
+        self._sink.flush()
+
+    # -- internals --------------------------------------------------------------------------
+    def _check_writing(self) -> None:
+        if not self._started:
+            raise McapError('start() must be called first')
+        if self._finished:
+            raise McapError('the file is finished')
+
+    def _write(self, data: bytes | bytearray) -> None:
+        self._sink.write(data)
+        self._position += len(data)
+
+    def _write_data(self, data: bytes | bytearray) -> None:
+        self._data_crc = zlib.crc32(data, self._data_crc)
+        self._write(data)
+
+    def _maybe_close_chunk(self) -> None:
+        if len(self._chunk) > self._chunk_size:
+            self._close_chunk()
+
+    def _close_chunk(self) -> None:
+        """Write the open chunk and its message indexes (nothing when it has no messages)."""
+        if not self._chunk_messages:
+            return
+        records = self._chunk  # replaced by a fresh buffer below, so no copy
+        crc = zlib.crc32(records)
+        payload = self._zstd.compress(records) if self._zstd is not None else records
+        compression = _string(self._compression)
+        body_length = _CHUNK_HEAD.size - _PREFIX.size + len(compression) + 8 + len(payload)
+        chunk_offset = self._position
+        out = bytearray(_CHUNK_HEAD.pack(OP_CHUNK, body_length, self._chunk_start,
+                                         self._chunk_end, len(records), crc))
+        out += compression
+        out += _U64.pack(len(payload))
+        out += payload
+        chunk_length = len(out)
+        index_offsets = bytearray()
+        for channel_id, entries in self._message_indexes.items():
+            index_offsets += _U16_U64.pack(channel_id, chunk_offset + len(out))
+            out += _PREFIX.pack(OP_MESSAGE_INDEX, 6 + len(entries))
+            out += _U16.pack(channel_id)
+            out += _U32.pack(len(entries))
+            out += entries
+            self._channel_counts[channel_id] = (self._channel_counts.get(channel_id, 0)
+                                                + len(entries) // _INDEX_ENTRY.size)
+        self._chunk_indexes.append(_record(
+            OP_CHUNK_INDEX,
+            _CHUNK_INDEX_HEAD.pack(self._chunk_start, self._chunk_end, chunk_offset, chunk_length)
+            + _U32.pack(len(index_offsets)) + index_offsets
+            + _U64.pack(len(out) - chunk_length) + compression
+            + _U64.pack(len(payload)) + _U64.pack(len(records))))
+        if self._message_count:
+            self._start_time = min(self._start_time, self._chunk_start)
+            self._end_time = max(self._end_time, self._chunk_end)
+        else:
+            self._start_time, self._end_time = self._chunk_start, self._chunk_end
+        self._message_count += self._chunk_messages
+        self._chunk = bytearray()
+        self._chunk_messages = 0
+        self._message_indexes = {}
+        self._write_data(out)
