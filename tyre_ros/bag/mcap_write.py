@@ -67,7 +67,7 @@ class Sink(Protocol):
     """Where the bytes go: a binary file, a socket wrapper, ..."""
 
     def write(self, data: bytes | bytearray, /) -> object:
-        """Take all of ``data`` (a short write is an error for this writer)."""
+        """Write all of ``data``, as ``io.BufferedWriter.write`` does (no retry here)."""
 
     def flush(self) -> object:
         """Push buffered bytes to the OS (called by flush() and finish())."""
@@ -278,8 +278,8 @@ class McapWriter:
         self._position += len(data)
 
     def _write_data(self, data: bytes | bytearray) -> None:
-        self._data_crc = zlib.crc32(data, self._data_crc)
         self._write(data)
+        self._data_crc = zlib.crc32(data, self._data_crc)
 
     def _maybe_close_chunk(self) -> None:
         if len(self._chunk) > self._chunk_size:
@@ -308,14 +308,16 @@ class McapWriter:
             out += _U16.pack(channel_id)
             out += _U32.pack(len(entries))
             out += entries
-            self._channel_counts[channel_id] = (self._channel_counts.get(channel_id, 0)
-                                                + len(entries) // _INDEX_ENTRY.size)
+        self._write_data(out)  # first: if it raises, the summary does not claim this chunk
         self._chunk_indexes.append(_record(
             OP_CHUNK_INDEX,
             _CHUNK_INDEX_HEAD.pack(self._chunk_start, self._chunk_end, chunk_offset, chunk_length)
             + _U32.pack(len(index_offsets)) + index_offsets
             + _U64.pack(len(out) - chunk_length) + compression
             + _U64.pack(len(payload)) + _U64.pack(len(records))))
+        for channel_id, entries in self._message_indexes.items():
+            self._channel_counts[channel_id] = (self._channel_counts.get(channel_id, 0)
+                                                + len(entries) // _INDEX_ENTRY.size)
         if self._message_count:
             self._start_time = min(self._start_time, self._chunk_start)
             self._end_time = max(self._end_time, self._chunk_end)
@@ -325,4 +327,3 @@ class McapWriter:
         self._chunk = bytearray()
         self._chunk_messages = 0
         self._message_indexes = {}
-        self._write_data(out)

@@ -24,11 +24,10 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any, cast
-
-from mcap.writer import CompressionType, Writer
+from typing import Any
 
 from tyre_ros.bag.errors import BagError
+from tyre_ros.bag.mcap_write import COMPRESSION_NONE, COMPRESSION_ZSTD, McapWriter
 from tyre_ros.bag.msgdefs import message_definition
 from tyre_ros.bag.qos import RECORDED_DEFAULT_QOS, QosProfile, qos_yaml_text
 
@@ -160,11 +159,11 @@ def write_metadata(directory: Path, meta: BagMetadata) -> Path:
 
 
 MCAP_PROFILE = 'ros2'
-LIBRARY = 'tyre_ros bag writer (python mcap)'
+LIBRARY = 'tyre_ros bag writer (tyre_ros.bag.mcap_write)'
 DEFAULT_CHUNK_SIZE = 768 * 1024  #: libmcap's default, which rosbag2 uses
 DEFAULT_FLUSH_INTERVAL_S = 1.0
 DEFAULT_MAX_QUEUE_BYTES = 64 * 1024 * 1024
-COMPRESSIONS = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD}
+COMPRESSIONS = {'none': COMPRESSION_NONE, 'zstd': COMPRESSION_ZSTD}
 _POLL_S = 0.05
 
 
@@ -248,8 +247,8 @@ class BagWriter:
         self.custom_data = dict(custom_data or {})
         self._fsync = fsync
         self._flush_interval = flush_interval_s
-        self._mcap = Writer(cast(IO[Any], self._sink), chunk_size=chunk_size,
-                            compression=COMPRESSIONS[compression], enable_crcs=True)
+        self._mcap = McapWriter(self._sink, chunk_size=chunk_size,
+                                compression=COMPRESSIONS[compression])
         self._mcap.start(profile=MCAP_PROFILE, library=LIBRARY)
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, _Topic] = {}
@@ -332,10 +331,10 @@ class BagWriter:
         self._thread.join()
         try:
             meta = self.metadata()
-            self._mcap.flush()  # type: ignore[no-untyped-call]
+            self._mcap.flush()
             self._mcap.add_metadata('rosbag2', {'serialized_metadata': dump_metadata_body(meta),
                                                 'ROS_DISTRO': ROS_DISTRO})
-            self._mcap.finish()  # type: ignore[no-untyped-call]
+            self._mcap.finish()
             if self._fsync:
                 self._sink.fsync()
             self._sink.close()
@@ -386,7 +385,7 @@ class BagWriter:
                     return
                 if item is not None and item[0] is _FLUSH:
                     with self._lock:
-                        self._mcap.flush()  # type: ignore[no-untyped-call]
+                        self._mcap.flush()
                     pending = 0
                     last_flush = time.monotonic()
                     item[1].set()
@@ -396,7 +395,7 @@ class BagWriter:
                     pending += 1
                 if pending and time.monotonic() - last_flush >= self._flush_interval:
                     with self._lock:
-                        self._mcap.flush()  # type: ignore[no-untyped-call]
+                        self._mcap.flush()
                         if self._fsync:
                             self._sink.fsync()
                     pending = 0
