@@ -18,6 +18,7 @@
       tir_file: ''               # .tir property file, used when model is magic_formula
     record:
       path: ''                   # directory for an MCAP recording of the run; empty = off
+      fsync: false               # fsync every chunk (power-loss safe)
     executor: events             # events (EventsExecutor) | single_threaded
     brush:
       unloaded_radius: 0.316     # m

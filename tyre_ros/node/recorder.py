@@ -29,8 +29,8 @@ _NS = 1_000_000_000
 class BagRecorder:
     """Records through ``BagWriter``: CDR bytes, receive time as log time."""
 
-    def __init__(self, path: str) -> None:
-        self._writer = BagWriter(path)
+    def __init__(self, path: str, *, fsync: bool = False) -> None:
+        self._writer = BagWriter(path, fsync=fsync)
         self.path = path
         self._writer.add_topic(PARAMETER_EVENTS, PARAMETER_EVENT_TYPE,
                                QosProfile(depth=1000, reliability='reliable'))

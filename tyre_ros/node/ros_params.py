@@ -84,6 +84,10 @@ SETTINGS: Final[tuple[Setting, ...]] = (
     Setting('record.path', '',
             'Directory for an MCAP recording of every input received and every message '
             'published; empty = off. Read-only.', read_only=True),
+    Setting('record.fsync', False,
+            'fsync the recording after every chunk (survives power loss, not only a killed '
+            'process; costs disk time on the writer thread, never on the control path). '
+            'Read-only.', read_only=True),
     Setting('executor', 'events',
             'Executor used by the tyre_node executable: events (rclpy.experimental.'
             'EventsExecutor, falls back to single_threaded when unavailable) | '

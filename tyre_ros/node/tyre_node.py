@@ -80,7 +80,7 @@ class TyreNode(Node):
 
         record_path = str(values['record.path'])
         if record_path:
-            self._recorder = open_recorder(record_path, self)
+            self._recorder = open_recorder(record_path, self, bool(values['record.fsync']))
 
         qos = QoSProfile(
             depth=int(values['qos.depth']), history=HistoryPolicy.KEEP_LAST,
@@ -344,11 +344,11 @@ class TyreNode(Node):
             recorder.close()
 
 
-def open_recorder(path: str, node: Node) -> Recorder | None:
+def open_recorder(path: str, node: Node, fsync: bool = False) -> Recorder | None:
     """The recorder for ``record.path``; ``None`` (with a warning) when recording is missing."""
     try:
         from tyre_ros.node.recorder import BagRecorder
-        return BagRecorder(path)
+        return BagRecorder(path, fsync=fsync)
     except ImportError as exc:
         node.get_logger().warning(
             f'record.path={path!r} ignored: tyre_ros.bag.writer is not available ({exc})')
