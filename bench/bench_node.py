@@ -89,6 +89,10 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / CLK_TCK
 
 
+#: command prefix for the node process (``--pin``: taskset to CPU 1)
+NODE_PREFIX: list[str] = []
+
+
 def run_executor(executor: str, rates: list[float], duration: float,
                  patch_decimation: int | None = None) -> list[dict[str, float]]:
     import rclpy
@@ -99,8 +103,8 @@ def run_executor(executor: str, rates: list[float], duration: float,
     ns = f'/bench_{executor}'
     env = _env()  # before rclpy.init below
     node_proc = subprocess.Popen(
-        [str(Path(sys.prefix) / 'bin' / 'tyre_node'), '--executor', executor, '--ros-args',
-         '--params-file', str(PARAMS), '-r', f'__ns:={ns}',
+        [*NODE_PREFIX, str(Path(sys.prefix) / 'bin' / 'tyre_node'), '--executor', executor,
+         '--ros-args', '--params-file', str(PARAMS), '-r', f'__ns:={ns}',
          *([] if patch_decimation is None else ['-p', f'patch_decimation:={patch_decimation}'])],
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     rclpy.init()
@@ -194,7 +198,13 @@ def main() -> None:
     parser.add_argument('--ns', default='')
     parser.add_argument('--rate', type=float, default=500.0)
     parser.add_argument('--out', default='')
+    parser.add_argument('--pin', action='store_true',
+                        help='pin the node to CPU 1 and the publisher and receiver to CPU 0 '
+                             '(separates the node from the load generator)')
     args = parser.parse_args()
+    if args.pin and hasattr(os, 'sched_setaffinity') and (os.cpu_count() or 1) >= 2:
+        os.sched_setaffinity(0, {0})        # this process and the publisher it starts
+        NODE_PREFIX[:] = ['taskset', '-c', '1']
     if args.role == 'publish':
         publisher_main(args.ns, args.rate, args.duration, args.out)
         return
