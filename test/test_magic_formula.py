@@ -512,3 +512,41 @@ def test_clip_mode_leaves_airborne_samples_alone_on_both_paths() -> None:
         np.testing.assert_allclose(getattr(scalar, name), getattr(vector, name), rtol=1e-11,
                                    atol=1e-9, equal_nan=True, err_msg=name)
     assert not vector.clipped[-1] and scalar.status[-1] == vector.status[-1]
+
+
+def test_small_call_fast_input_path_equals_the_general_one() -> None:
+    """Floats, 1-D float64 arrays and lists of floats take a shortcut past broadcasting;
+    tuples and np.float64 scalars take the general path: the values must be identical."""
+    tyre = load_tir(CONFIG_TIR)
+    rng = np.random.default_rng(11)
+    for n in (1, 4, SCALAR_PATH_MAX):
+        cols = [rng.uniform(-30, 30, n), rng.uniform(-0.5, 0.5, n), rng.uniform(-0.3, 0.3, n),
+                rng.uniform(-100, 9000, n), rng.uniform(-0.1, 0.1, n)]
+        cols[0][0] = -0.0
+        vx, slip, alpha, fz = cols[:4]
+        for camber in (0.0, 0.02, cols[4]):
+            listed: Any = camber.tolist() if isinstance(camber, np.ndarray) else camber
+            fast = [evaluate_mf(tyre, vx, slip, alpha, fz, camber),
+                    evaluate_mf(tyre, vx.tolist(), slip.tolist(), alpha.tolist(), fz.tolist(),
+                                listed)]
+            general = evaluate_mf(tyre, tuple(vx.tolist()), tuple(slip.tolist()),
+                                  tuple(alpha.tolist()), tuple(fz.tolist()),
+                                  np.float64(camber) if isinstance(camber, float)
+                                  else tuple(listed))
+            for r in fast:
+                for name in (*OUTPUT_FIELDS, 'status', 'out_of_range', 'clipped'):
+                    a, b = getattr(r, name), getattr(general, name)
+                    assert a.shape == b.shape == (n,) and a.dtype == b.dtype, name
+                    np.testing.assert_array_equal(a, b, err_msg=name)
+                    assert (np.signbit(a) == np.signbit(b)).all(), name
+    one = evaluate_mf(tyre, vx=20.0, slip=0.05, alpha=0.02, fz=4000.0)
+    one_general = evaluate_mf(tyre, vx=np.float64(20.0), slip=0.05, alpha=0.02, fz=4000)
+    assert one.fx.shape == () and one.fx == one_general.fx and one.mz == one_general.mz
+
+
+def test_python_min_helper_is_builtin_min() -> None:
+    from tyre_ros.core.magic_formula import _py_min
+    values = [math.nan, -math.inf, -1.0, -0.0, 0.0, 1.0, math.inf]
+    for a in values:
+        for b in values:
+            assert _py_min(a, b) is min(a, b), (a, b)

@@ -18,6 +18,7 @@ overhead would dominate. The two agree to rounding (tested).
 from __future__ import annotations
 
 import math
+import sys
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -101,15 +102,22 @@ class MFResult:
         return {name: getattr(self, name) for name in PATCH_FIELDS}
 
 
+#: Every ``MFResult`` field, in order: copied to start a result's ``__dict__`` (a dict with
+#: its final size, faster to fill than one grown by ``dict(zip(...))``).
+_RESULT_KEYS: Final[dict[str, Any]] = dict.fromkeys(
+    OUTPUT_FIELDS + ('status', 'out_of_range', 'clipped'))
+
+
 def _result(cols: list[FloatArray], status: npt.NDArray[np.uint8],
             oor: npt.NDArray[np.bool_], clipped: npt.NDArray[np.bool_]) -> MFResult:
     """Build the frozen result without 19 ``object.__setattr__`` calls (hot path)."""
     result = object.__new__(MFResult)
-    values: dict[str, Any] = dict(zip(OUTPUT_FIELDS, cols, strict=True))
+    values = _RESULT_KEYS.copy()
+    values.update(zip(OUTPUT_FIELDS, cols, strict=True))
     values['status'] = status
     values['out_of_range'] = oor
     values['clipped'] = clipped
-    result.__dict__.update(values)
+    object.__setattr__(result, '__dict__', values)
     return result
 
 
@@ -142,6 +150,12 @@ def _py_where(cond: Num, a: Num, b: Num) -> Num:
     return a if cond else b
 
 
+def _py_min(a: Num, b: Num) -> Num:
+    # exactly builtin min(a, b) (first argument unless the second is smaller, so a NaN
+    # first argument is returned), without its varargs overhead (~4x slower for two floats)
+    return b if b < a else a
+
+
 @dataclass(frozen=True)
 class _Ops:
     atan: Callable[[Num], Num]
@@ -158,7 +172,7 @@ class _Ops:
 _NUMPY: Final = _Ops(np.arctan, _np_sin, _np_cos, np.tan, np.sqrt, np.exp, _np_sign1,
                      np.minimum, np.where)
 _MATH: Final = _Ops(math.atan, math.sin, math.cos, math.tan, math.sqrt, math.exp, _py_sign1,
-                    min, _py_where)
+                    _py_min, _py_where)
 
 Core = Callable[[Num, Num, Num, Num, Num, Num, Num, Num], tuple[Num, ...]]
 
@@ -535,6 +549,42 @@ def _classify_py(vx: float, slip: float, alpha: float, fz: float, camber: float,
     return 0
 
 
+_F64: Final = np.dtype(np.float64)
+_NDARRAY: Final = np.ndarray
+
+
+def _small_lists(raw: tuple[Any, ...],
+                 limit: int) -> tuple[list[list[float]], tuple[int, ...]] | None:
+    """The inputs as lists of floats, and their shape, for the usual small call: each input
+    a Python float, a 1-D float64 array or a list of Python floats, the arrays and lists of
+    one length n, 1 <= n <= ``limit`` (or all floats: shape ()). The values are those the
+    general path gives; None when it must handle the call (broadcasting, other types)."""
+    n = 0
+    parts: list[Any] = []
+    for v in raw:
+        kind = type(v)
+        if kind is float:
+            parts.append(v)
+        elif kind is _NDARRAY:
+            if not (v.ndim == 1 and v.dtype is _F64
+                    and (len(v) == n if n else 0 < len(v) <= limit)):
+                return None
+            n = len(v)
+            parts.append(v.tolist())
+        elif kind is list:
+            # only exact floats: np.asarray would convert anything else (ints, strings...)
+            if not ((len(v) == n if n else 0 < len(v) <= limit)
+                    and not [x for x in v if type(x) is not float]):
+                return None
+            n = len(v)
+            parts.append(v)  # read only, never modified
+        else:
+            return None
+    if not n:
+        return [[v] for v in parts], ()
+    return [v if type(v) is list else [v] * n for v in parts], (n,)
+
+
 def evaluate_mf(tyre: TirTyre, vx: npt.ArrayLike = 0.0, slip: npt.ArrayLike = 0.0,
                 alpha: npt.ArrayLike = 0.0, fz: npt.ArrayLike = 0.0,
                 camber: npt.ArrayLike = 0.0, pressure: npt.ArrayLike | None = None, *,
@@ -564,8 +614,13 @@ def evaluate_mf(tyre: TirTyre, vx: npt.ArrayLike = 0.0, slip: npt.ArrayLike = 0.
     if pressure is None:
         pressure = lim['INFLPRES']
     raw = (vx, slip, alpha, fz, camber, pressure)
-    if path != 'vector' and all(type(v) is float or type(v) is int for v in raw):
-        shape: tuple[int, ...] = ()
+    small = (None if path == 'vector' else
+             _small_lists(raw, SCALAR_PATH_MAX if path == 'auto' else sys.maxsize))
+    shape: tuple[int, ...]
+    if small is not None:
+        lists, shape = small
+    elif path != 'vector' and all(type(v) is float or type(v) is int for v in raw):
+        shape = ()
         lists = [[float(v)] for v in raw]  # type: ignore[arg-type]
     else:
         try:
@@ -601,16 +656,21 @@ def _evaluate_py(core: Core, lim: dict[str, float], lists: list[list[float]],
     pmin, pmax = (lim['PRESMIN'], lim['PRESMAX']) if check_p else (-math.inf, math.inf)
     vxlow = lim['VXLOW']
     slow_limit = -1.0 if low_speed else vxlow
+    reduce = low_speed and vxlow > 0.0
     clip = range_mode == 'clip'
     isfinite, alpha_limit = math.isfinite, ALPHA_LIMIT
-    rows: list[tuple[float, ...]] = []
+    values: list[float] = []  # the outputs, sample after sample (n x _N_OUT, row-major)
+    extend = values.extend
     flags: dict[int, tuple[int, bool, bool]] = {}  # index -> (status, out_of_range, clipped)
     nan_row = (math.nan,) * _N_OUT
-    for index, (vx, slip, alpha, fz, camber, press) in enumerate(zip(*lists, strict=True)):
+    n = 0
+    for vx, slip, alpha, fz, camber, press in zip(*lists, strict=True):
+        index = n
+        n += 1
         if not (isfinite(vx + slip + alpha + fz + camber + press) and slip >= -1.0
                 and -alpha_limit < alpha < alpha_limit and (press > 0.0 or not check_p)):
             code = _classify_py(vx, slip, alpha, fz, camber, press, check_p)
-            rows.append(nan_row)
+            extend(nan_row)
             flags[index] = (code, code == Status.OUT_OF_RANGE, False)
             continue
         if not check_p:
@@ -629,7 +689,7 @@ def _evaluate_py(core: Core, lim: dict[str, float], lists: list[list[float]],
             clipped = True
         kappa, alph, rs = slip, alpha, 1.0
         avx = abs(vx)
-        if low_speed and avx <= vxlow and vxlow > 0.0:
+        if reduce and avx <= vxlow:
             rs = 0.5 * (1.0 - math.cos(math.pi * vx / vxlow))
             kappa = slip * avx / vxlow
             ssum = avx + abs(math.tan(alpha) * vx)
@@ -640,20 +700,24 @@ def _evaluate_py(core: Core, lim: dict[str, float], lists: list[list[float]],
             row = list(out)
             for i in _FORCE_IDX:
                 row[i] = 0.0
-            out = tuple(row)
-        rows.append(out)
+            extend(row)
+        else:
+            extend(out)
         slow = avx < slow_limit and not airborne
         if oor or slow:
             flags[index] = (int(Status.SPEED_BELOW_MODEL) if slow else int(Status.OUT_OF_RANGE),
                             True, clipped)
-    table = np.array(rows, dtype=np.float64).T
-    cols = [c.reshape(shape) for c in table] if shape != (len(rows),) else list(table)
-    status = np.zeros(len(rows), dtype=np.uint8)
-    oor_a = np.zeros(len(rows), dtype=np.bool_)
-    clp = np.zeros(len(rows), dtype=np.bool_)
+    # one array for all outputs; each output is a column view of it (no copies)
+    table = np.fromiter(values, np.float64, n * _N_OUT).reshape(n, _N_OUT).T
+    status = np.zeros(n, dtype=np.uint8)
+    oor_a = np.zeros(n, dtype=np.bool_)
+    clp = np.zeros(n, dtype=np.bool_)
     for index, (code, out_r, was_clipped) in flags.items():
         status[index], oor_a[index], clp[index] = code, out_r, was_clipped
-    return _result(cols, status.reshape(shape), oor_a.reshape(shape), clp.reshape(shape))
+    if shape == (n,):
+        return _result(list(table), status, oor_a, clp)
+    return _result([c.reshape(shape) for c in table], status.reshape(shape),
+                   oor_a.reshape(shape), clp.reshape(shape))
 
 
 def _evaluate_np(core: Core, lim: dict[str, float], arrays: list[FloatArray],
