@@ -254,12 +254,7 @@ def test_mcap_ros2_reader_agrees(run: Run, mcap_file: Path) -> None:
             wrenches[topic][stamp_ns(item.ros_msg)] = force(item.ros_msg)
         elif topic.rsplit('/', 1)[-1] in INPUTS:
             values[topic].append(item.ros_msg.data)
-    for (w, name), sent in run.sent.items():
-        got = values[f'{run.ns}/{w}/{name}']
-        assert all(same(a, b) for a, b in zip(got[len(got) - len(sent):], sent, strict=True))
-    for w in WHEELS:
-        for msg in run.live[w].values():
-            assert wrenches[f'{run.ns}/{w}/wrench'][stamp_ns(msg)] == force(msg)
+    _check_inputs_and_wrenches(run, values, wrenches)
     # /parameter_events: the snapshot at start (every brush.* value), then the live change
     assert len(events) == 2
     snapshot, change = events
@@ -277,6 +272,17 @@ def test_mcap_ros2_reader_agrees(run: Run, mcap_file: Path) -> None:
         stamp_ns(run.live[w][CHANGE_AT]) for w in WHEELS)
 
 
+def _check_inputs_and_wrenches(run: Run, values: dict[str, list[float]],
+                               wrenches: dict[str, dict[int, tuple[float, ...]]]) -> None:
+    """What a reader decoded: every input the test sent, every wrench received live."""
+    for (w, name), sent in run.sent.items():
+        got = values[f'{run.ns}/{w}/{name}']
+        assert all(same(a, b) for a, b in zip(got[len(got) - len(sent):], sent, strict=True))
+    for w in WHEELS:
+        for msg in run.live[w].values():
+            assert wrenches[f'{run.ns}/{w}/wrench'][stamp_ns(msg)] == force(msg)
+
+
 def test_rosbags_reader_agrees(run: Run) -> None:
     values: dict[str, list[float]] = defaultdict(list)
     wrenches: dict[str, dict[int, tuple[float, ...]]] = defaultdict(dict)
@@ -291,12 +297,7 @@ def test_rosbags_reader_agrees(run: Run) -> None:
                 wrenches[conn.topic][stamp_ns(msg)] = force(msg)
             else:
                 values[conn.topic].append(msg.data)
-    for (w, name), sent in run.sent.items():
-        got = values[f'{run.ns}/{w}/{name}']
-        assert all(same(a, b) for a, b in zip(got[len(got) - len(sent):], sent, strict=True))
-    for w in WHEELS:
-        for msg in run.live[w].values():
-            assert wrenches[f'{run.ns}/{w}/wrench'][stamp_ns(msg)] == force(msg)
+    _check_inputs_and_wrenches(run, values, wrenches)
 
 
 # --- offline replay --------------------------------------------------------------------------

@@ -271,3 +271,15 @@ def test_single_message_encoders_match_rclpy() -> None:
     assert float64_value(big_endian) == 2.5
     with pytest.raises(ValueError, match='12 bytes'):
         float64_value(b'\x00\x01\x00\x00')
+
+
+def test_replay_options_go_through_the_core_validator(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    write_recording(tmp_path / 'rec', n=10, change_at=5)
+    assert main(['replay', str(tmp_path / 'rec'), '--out', str(tmp_path / 'o1'),
+                 '--set', 'mu_x=0.9']) == 2
+    assert "did you mean 'mu_x0'" in capsys.readouterr().err
+    assert main(['replay', str(tmp_path / 'rec'), '--out', str(tmp_path / 'o2'),
+                 '--set', 'mu_x0=-1']) == 2
+    err = capsys.readouterr().err
+    assert 'mu_x0' in err and '(0, 5]' in err and 'Traceback' not in err

@@ -194,6 +194,7 @@ class TyreNode(Node):
         fx, fy, mz = result.fx.tolist(), result.fy.tolist(), result.mz.tolist()
         mx, my = result.mx.tolist(), result.my.tolist()
         patch_every = self._patch_every
+        patch_columns = result.patch_columns() if patch_every else {}
         for i, s in enumerate(samples):
             wheel = s.wheel
             counters = self._counters[wheel]
@@ -211,7 +212,7 @@ class TyreNode(Node):
                 n = self._patch_count[wheel] + 1
                 self._patch_count[wheel] = n
                 if n % patch_every == 0:
-                    patch = self._patch_enc[wheel].encode(s.t_ns, result.patch_columns(), i,
+                    patch = self._patch_enc[wheel].encode(s.t_ns, patch_columns, i,
                                                           model.kind)
                     self._publish_raw(self._patch_pub[wheel], patch, s.t_ns)
 

@@ -8,7 +8,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from tyre_ros.bag import Bag, FieldExtractor
-from tyre_ros.core.conventions import Status
 from tyre_ros.replay.engine import Replay
 
 WRENCH_FIELDS = ('wrench.force.x', 'wrench.force.y', 'wrench.force.z', 'wrench.torque.x',
@@ -60,32 +59,30 @@ def recorded_wrenches(bag: Bag, topic: str) -> tuple[np.ndarray, np.ndarray]:
     return stamps, values
 
 
+def pair_in_order(first: list[int], second: list[int]) -> list[tuple[int, int]]:
+    """Index pairs (i, j) with ``first[i] == second[j]``, equal stamps paired in order (a
+    coarse or simulated clock gives several samples the same stamp)."""
+    queues: dict[int, deque[int]] = {}
+    for i, t in enumerate(first):
+        queues.setdefault(int(t), deque()).append(i)
+    pairs = []
+    for j, t in enumerate(second):
+        queue = queues.get(int(t))
+        if queue:
+            pairs.append((queue.popleft(), j))
+    return pairs
+
+
 def compare_with_recorded(bag: Bag, replay: Replay) -> Comparison:
     out = []
     ns = replay.layout.namespace
     for wheel, data in replay.wheels.items():
         stamps, recorded = recorded_wrenches(bag, f'{ns}/{wheel}/wrench')
-        ok = data.column('status') == Status.OK
-        mine_t = data.t_ns[ok]
-        mine = np.column_stack([data.column('fx')[ok], data.column('fy')[ok],
-                                np.maximum(data.inputs['fz'][ok], 0.0),
-                                data.column('mx')[ok], data.column('my')[ok],
-                                data.column('mz')[ok]])
-        # stamps may repeat (a coarse or simulated clock): pair equal stamps in order
-        index: dict[int, deque[int]] = {}
-        for i, t in enumerate(mine_t.tolist()):
-            index.setdefault(int(t), deque()).append(i)
-        matched = identical = 0
-        worst = 0.0
-        for j, t in enumerate(stamps.tolist()):
-            queue = index.get(int(t))
-            if not queue:
-                continue
-            i = queue.popleft()
-            matched += 1
-            diff = np.abs(mine[i] - recorded[j])
-            worst = max(worst, float(np.max(diff)))
-            identical += int(np.array_equal(mine[i], recorded[j]))
-        out.append(WheelComparison(wheel, int(stamps.size), int(mine_t.size), matched,
+        mine_t, mine = data.wrenches()
+        pairs = pair_in_order(mine_t.tolist(), stamps.tolist())
+        identical = sum(int(np.array_equal(mine[i], recorded[j])) for i, j in pairs)
+        worst = max((float(np.max(np.abs(mine[i] - recorded[j]))) for i, j in pairs),
+                    default=0.0)
+        out.append(WheelComparison(wheel, int(stamps.size), int(mine_t.size), len(pairs),
                                    identical, worst))
     return Comparison(tuple(out))

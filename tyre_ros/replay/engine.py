@@ -20,12 +20,22 @@ import numpy.typing as npt
 
 from tyre_ros.bag import Bag
 from tyre_ros.bag.errors import BagError
+from tyre_ros.core.conventions import Status
 from tyre_ros.core.models import ModelResult, TyreModel
 from tyre_ros.core.sync import InputSync
 from tyre_ros.replay.inputs import Layout, collect
 
 PARAMETER_EVENTS = '/parameter_events'
 INPUT_COLUMNS = ('speed', 'slip', 'alpha', 'fz', 'camber')
+
+
+def wrench_values(result: ModelResult, fz: npt.NDArray[np.float64],
+                  ok: npt.NDArray[np.bool_]) -> list[npt.NDArray[np.float64]]:
+    """The six WrenchStamped values of the valid samples, as the node publishes them:
+    force (Fx, Fy, Fz) with Fz the load (0 when airborne), torque (Mx, My, Mz)."""
+    return [np.asarray(result.fx)[ok], np.asarray(result.fy)[ok],
+            np.maximum(np.asarray(fz)[ok], 0.0), np.asarray(result.mx)[ok],
+            np.asarray(result.my)[ok], np.asarray(result.mz)[ok]]
 
 
 @dataclass
@@ -48,6 +58,21 @@ class WheelReplay:
     inputs: dict[str, npt.NDArray[np.float64]]
     segment: npt.NDArray[np.int32]
     results: list[tuple[npt.NDArray[np.intp], ModelResult]] = field(default_factory=list)
+
+    def wrenches(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+        """(stamps, values [n, 6]) of the wrenches the node publishes for these samples
+        (valid ones only, in time order)."""
+        stamps, rows = [], []
+        for idx, result in self.results:
+            ok = np.asarray(result.status) == Status.OK
+            stamps.append(self.t_ns[idx[ok]])
+            rows.append(np.column_stack(wrench_values(result, self.inputs['fz'][idx], ok)))
+        if not rows:
+            return np.zeros(0, dtype=np.int64), np.zeros((0, 6))
+        t = np.concatenate(stamps)
+        values = np.concatenate(rows)
+        order = np.argsort(t, kind='stable')
+        return t[order], values[order]
 
     def column(self, name: str) -> npt.NDArray[np.float64]:
         """A result column over all segments (NaN where a segment's model lacks it)."""

@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 
 from tyre_ros.bag import BagWriter
-from tyre_ros.bag.cdr_write import diagnostic_array, wrench_stamped_batch
+from tyre_ros.bag.cdr_write import wrench_stamped_batch
 from tyre_ros.core.conventions import Status, regime_text, status_text
-from tyre_ros.node.messages import format_value as _format
-from tyre_ros.replay.engine import INPUT_COLUMNS, Replay
+from tyre_ros.node.messages import PatchEncoder
+from tyre_ros.replay.engine import INPUT_COLUMNS, Replay, wrench_values
 
 WRENCH_TYPE = 'geometry_msgs/msg/WrenchStamped'
 PATCH_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
@@ -43,28 +43,19 @@ def write_bag(replay: Replay, out: str | Path, *, node_name: str = 'tyre_node',
                 ok = np.asarray(result.status) == Status.OK
                 keep = idx[ok]
                 t = data.t_ns[keep]
-                fz = np.maximum(data.inputs['fz'][keep], 0.0)
-                cols = [np.asarray(result.fx)[ok], np.asarray(result.fy)[ok], fz,
-                        np.asarray(result.mx)[ok], np.asarray(result.my)[ok],
-                        np.asarray(result.mz)[ok]]
+                cols = wrench_values(result, data.inputs['fz'][idx], ok)
                 for t_ns, raw in zip(t.tolist(), wrench_stamped_batch(t, frame, cols),
                                      strict=True):
                     messages.append((t_ns, wrench_topic, raw))
                 if every:
-                    patch = {k: [_format(k, x) for x in np.asarray(v)[ok].tolist()]
-                             for k, v in result.patch_columns().items()}
-                    keys = list(patch)
-                    name = f'{node_name}: {wheel} patch'
+                    encoder = PatchEncoder(f'{node_name}: {wheel} patch', wheel, frame)
+                    patch = {k: np.asarray(v)[ok] for k, v in result.patch_columns().items()}
                     kind = segment.model.kind
                     for j, t_ns in enumerate(t.tolist()):
                         patch_count += 1
-                        if patch_count % every:
-                            continue
-                        kv = [(k, patch[k][j]) for k in keys]
-                        kv.append(('model', kind))
-                        message = patch['regime'][j] if 'regime' in patch else ''
-                        raw = diagnostic_array(t_ns, frame, [(0, name, message, wheel, kv)])
-                        messages.append((t_ns, patch_topic, raw))
+                        if patch_count % every == 0:
+                            messages.append((t_ns, patch_topic,
+                                             encoder.encode(t_ns, patch, j, kind)))
             messages.sort(key=lambda m: (m[0], m[1] != wrench_topic))
             for t_ns, topic, raw in messages:
                 writer.write(topic, raw, t_ns)

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from tyre_ros.core import BrushParams, Status
+from tyre_ros.core import BrushParams
 from tyre_ros.resources import share_file
 from tyre_ros.tools.manoeuvre import WHEELS, braking_in_a_turn
 
@@ -96,7 +96,7 @@ def _drive(manoeuvre: Any, change_at: float) -> tuple[dict[str, Any], float]:
 def _report(out: Path, record: Path, manoeuvre: Any, received: dict[str, Any],
             changed_at: float, plots: bool) -> int:
     from tyre_ros.bag import open_bag
-    from tyre_ros.replay.compare import compare_with_recorded
+    from tyre_ros.replay.compare import compare_with_recorded, pair_in_order
     from tyre_ros.replay.engine import run_replay
     from tyre_ros.replay.inputs import resolve
     from tyre_ros.replay.output import write_bag
@@ -116,10 +116,11 @@ def _report(out: Path, record: Path, manoeuvre: Any, received: dict[str, Any],
     for cmp in comparison.wheels:
         w = replay.wheels[cmp.wheel]
         live = received[cmp.wheel]
-        ok = w.column('status') == Status.OK
+        mine_t, mine = w.wrenches()
+        pairs = pair_in_order(mine_t.tolist(), live.t_ns)
+        equal = sum(int(tuple(mine[i]) == live.values[j]) for i, j in pairs)
+        all_live_equal &= equal == len(live.t_ns) == mine_t.size
         fx, fy = w.column('fx'), w.column('fy')
-        equal = _equal_in_order(live.t_ns, live.values, w.t_ns[ok], fx[ok], fy[ok])
-        all_live_equal &= equal == len(live.t_ns) == int(ok.sum())
         adhesion = w.column('adhesion_fraction')
         dry = adhesion[w.segment == 0]
         wet = adhesion[w.segment > 0]
@@ -140,22 +141,6 @@ def _report(out: Path, record: Path, manoeuvre: Any, received: dict[str, Any],
         for path in _plots(out, manoeuvre, replay, received, changed_at):
             print(f'  plot: {path}')
     return 0 if verdict else 1
-
-
-def _equal_in_order(live_t: list[int], live_values: list[tuple[float, ...]],
-                    t_ns: Any, fx: Any, fy: Any) -> int:
-    """How many live wrenches equal the replay's sample of the same stamp (pairing equal
-    stamps in order) in Fx and Fy, bit for bit."""
-    by_t: dict[int, list[int]] = {}
-    for i, t in enumerate(t_ns.tolist()):
-        by_t.setdefault(int(t), []).append(i)
-    equal = 0
-    for t, v in zip(live_t, live_values, strict=True):
-        candidates = by_t.get(int(t))
-        if candidates:
-            i = candidates.pop(0)
-            equal += int(v[0] == fx[i] and v[1] == fy[i])
-    return equal
 
 
 def _plots(out: Path, manoeuvre: Any, replay: Any, received: dict[str, Any],

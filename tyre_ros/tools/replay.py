@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -11,7 +12,7 @@ import numpy as np
 from tyre_ros.bag import open_bag
 from tyre_ros.config import brush_mapping, read_yaml
 from tyre_ros.core.conventions import SIGN_CONVENTION_TEXT
-from tyre_ros.core.params import SCHEMA_BY_NAME, parse_overrides
+from tyre_ros.core.params import BrushParams, parse_overrides
 from tyre_ros.core.sync import POLICIES
 from tyre_ros.replay.compare import compare_with_recorded
 from tyre_ros.replay.engine import run_replay
@@ -60,25 +61,19 @@ def register(sub: Any) -> None:
     parser.set_defaults(func=run)
 
 
+def _brush(mapping: Mapping[str, Any], source: str) -> dict[str, Any]:
+    """Only the given brush keys, each through the core validator (named errors)."""
+    checked = BrushParams.from_mapping(mapping, source=source)
+    return {f'brush.{key}': getattr(checked, str(key)) for key in mapping}
+
+
 def overrides_from_args(args: argparse.Namespace) -> dict[str, Any]:
     """The node parameters the options set explicitly (validated by the model builder)."""
     out: dict[str, Any] = {}
     if args.params:
-        mapping = brush_mapping(read_yaml(args.params), source=args.params)
-        for key, value in mapping.items():
-            spec = SCHEMA_BY_NAME.get(str(key))
-            if spec is None:
-                from tyre_ros.core.params import BrushParams
-                BrushParams.from_mapping({key: value}, source=args.params)  # raises, named
-                continue
-            out[f'brush.{key}'] = spec.check(value, source=args.params)
-    for key, value in parse_overrides(args.overrides).items():
-        spec = SCHEMA_BY_NAME.get(key)
-        if spec is None:
-            from tyre_ros.core.params import BrushParams
-            BrushParams.from_mapping({key: value}, source='--set')
-            continue
-        out[f'brush.{key}'] = spec.check(value, source='--set')
+        out.update(_brush(brush_mapping(read_yaml(args.params), source=args.params),
+                          args.params))
+    out.update(_brush(parse_overrides(args.overrides), '--set'))
     if args.model:
         out['model'] = args.model
     if args.tir:
