@@ -15,6 +15,7 @@ from test_node_support import (
     BEST_EFFORT,
     PARAMS,
     RELIABLE,
+    WHEELS,
     NodeProcess,
     Tester,
     inputs_for,
@@ -186,6 +187,37 @@ def test_bad_params_file_fails_with_one_line(tmp_path: Path) -> None:
     err = proc.stderr()
     assert 'Traceback' not in err
     assert 'mu_x0' in err and '(0, 5]' in err, err
+
+
+def test_stop_during_a_stream_keeps_every_tick_whole(tmp_path: Path, tester: Tester) -> None:
+    """SIGINT while all four wheels stream: the node stops between callbacks, so every
+    recorded wrench has its patch (same stamp) and the bag closes with both."""
+    bag_module = pytest.importorskip('tyre_ros.bag.reader')
+    ns = '/test_stop_stream'
+    bag = tmp_path / 'run'
+    proc = start(tmp_path, ns, '-p', f'record.path:={bag}', '-p', 'qos.reliability:=reliable')
+    try:
+        t = tester
+        t.publishers(ns, WHEELS)
+        t.listen(ns, WHEELS)
+        t.wait_discovery()
+        t.warm_up(WHEELS)
+        for tick in range(400):
+            for i, wheel in enumerate(WHEELS):
+                t.send(wheel, inputs_for(tick % 20, i))
+            if tick == 300:  # the node is busy with ticks when the signal arrives
+                proc.proc.send_signal(signal.SIGINT)
+            t.executor.spin_once(timeout_sec=0.0)
+        rc = proc.proc.wait(15)
+    finally:
+        proc.kill()
+    err = proc.stderr()
+    assert rc == 0 and 'Traceback' not in err, err
+    with bag_module.open_bag(bag) as b:
+        for wheel in WHEELS:
+            wrench = [m.log_time_ns for m in b.messages([f'{ns}/{wheel}/wrench'])]
+            patch = [m.log_time_ns for m in b.messages([f'{ns}/{wheel}/patch'])]
+            assert len(wrench) > 1 and wrench == patch, (wheel, len(wrench), len(patch))
 
 
 def test_recording_to_a_bag(tmp_path: Path, tester: Tester) -> None:

@@ -5,14 +5,19 @@ Usage::
     tyre_node [--executor {events,single_threaded}] --ros-args --params-file tyre_node.yaml
 
 ``--executor`` overrides the ``executor`` parameter. SIGINT and SIGTERM shut the node down
-cleanly (exit code 0); a bad parameter at start-up is reported on one line (exit code 1).
+cleanly (exit code 0): the callback that is running finishes first, so a tick is never cut
+in half (its wrench published and recorded but not its patch) and the recording is closed
+with everything the node published. A second signal stops at once. A bad parameter at
+start-up is reported on one line (exit code 1).
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from collections.abc import Sequence
+from types import FrameType
 
 import rclpy
 from rclpy.exceptions import (
@@ -21,6 +26,7 @@ from rclpy.exceptions import (
     ParameterException,
 )
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 from tyre_ros.core.errors import TyreRosError
@@ -28,6 +34,34 @@ from tyre_ros.node.ros_params import EXECUTORS
 
 STARTUP_ERRORS = (TyreRosError, InvalidParameterValueException, InvalidParameterTypeException,
                   ParameterException, ValueError)
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+SPIN_TIMEOUT_S = 0.1  # the longest a stop request waits for the spin loop to notice it
+
+
+class StopRequest:
+    """SIGINT/SIGTERM as a request to stop between two callbacks.
+
+    rclpy's own handlers (and Python's default SIGINT handler) raise ``KeyboardInterrupt``
+    wherever the main thread happens to be, which can be half-way through a tick. These
+    handlers only note the signal; the spin loop stops when the running callback returns.
+    A second signal raises ``KeyboardInterrupt`` at once, for a node that does not stop.
+    """
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+
+    def install(self) -> None:
+        for sig in STOP_SIGNALS:
+            signal.signal(sig, self._handle)
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        if self.signal is not None:
+            raise KeyboardInterrupt
+        self.signal = signum
+
+    @property
+    def requested(self) -> bool:
+        return self.signal is not None
 
 
 def make_executor(kind: str) -> Executor:
@@ -43,18 +77,15 @@ def make_executor(kind: str) -> Executor:
     raise ValueError(f'executor {kind!r} is not one of {", ".join(EXECUTORS)}')
 
 
-def spin(executor: Executor) -> None:
-    """Spin until shutdown.
+def spin(executor: Executor, stop: StopRequest) -> None:
+    """Spin until a stop is requested or the context is shut down.
 
-    ``EventsExecutor.spin()`` of rclpy 7.1.6 busy-waits (100 % of a core when idle) and does
-    not return on SIGINT; ``spin_once`` with a timeout in a loop does neither, so it is used
-    for every executor that is not a plain ``Executor``.
+    ``spin_once`` with a timeout in a loop, for every executor: the loop has to look at
+    ``stop`` between callbacks, and ``EventsExecutor.spin()`` of rclpy 7.1.6 busy-waits
+    (100 % of a core when idle) and does not return on SIGINT.
     """
-    if isinstance(executor, SingleThreadedExecutor):
-        executor.spin()
-        return
-    while rclpy.ok():
-        executor.spin_once(timeout_sec=0.25)
+    while rclpy.ok() and not stop.requested:
+        executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
 
 
 def _parse(argv: Sequence[str]) -> argparse.Namespace:
@@ -68,7 +99,9 @@ def main(args: Sequence[str] | None = None) -> int:
     """Run ``TyreNode`` until SIGINT/SIGTERM; return the process exit code."""
     argv = list(sys.argv if args is None else args)
     options = _parse(remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
+    stop = StopRequest()
+    stop.install()
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
         from tyre_ros.node.tyre_node import TyreNode
@@ -85,7 +118,7 @@ def main(args: Sequence[str] | None = None) -> int:
         executor = make_executor(kind)
         executor.add_node(node)
         node.get_logger().info(f'executor: {type(executor).__name__}')
-        spin(executor)
+        spin(executor, stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
