@@ -16,6 +16,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
+import struct
 import subprocess
 import sys
 import tempfile
@@ -28,6 +30,19 @@ WHEELS = ('fl', 'fr', 'rl', 'rr')
 INPUTS = ('speed', 'slip', 'alpha', 'fz')
 FZ0 = 3000.0
 CLK_TCK = os.sysconf('SC_CLK_TCK')
+CPU_SAMPLE_NS = 50_000_000
+_U32 = struct.Struct('<I')
+_F64 = struct.Struct('<d')
+
+
+def wrench_force_z(raw: bytes) -> float:
+    """``wrench.force.z`` of a serialized WrenchStamped (little-endian CDR: header stamp,
+    frame_id string, then the six float64 aligned to 8 from the end of the 4-byte
+    encapsulation header)."""
+    body = 4
+    n = _U32.unpack_from(raw, body + 8)[0]
+    pos = (12 + n + 7) & ~7
+    return float(_F64.unpack_from(raw, body + pos + 16)[0])
 
 
 def _env() -> dict[str, str]:
@@ -44,6 +59,7 @@ def _env() -> dict[str, str]:
 def publisher_main(ns: str, rate: float, duration: float, out: str) -> None:
     """Publisher role: wait for the node, then send ticks at ``rate`` for ``duration``."""
     import rclpy
+    from rclpy.duration import Duration
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64
     rclpy.init()
@@ -65,12 +81,9 @@ def publisher_main(ns: str, rate: float, duration: float, out: str) -> None:
     t_start = time.time_ns()
     for k in range(n_ticks):
         target = start + k * period
-        while True:
-            delay = target - time.monotonic()
-            if delay <= 0:
-                break
-            if delay > 0.0003:
-                time.sleep(delay - 0.0002)
+        delay = target - time.monotonic()
+        if delay > 0:  # a plain sleep: a busy-wait would take CPU from the node, and
+            time.sleep(delay)  # latency is measured from the real send time anyway
         values = (10.0 + 0.001 * (k % 1000), 0.02, 0.03, FZ0 + k)
         for w in range(len(WHEELS)):
             row, m = pubs[w], msgs[w]
@@ -80,6 +93,10 @@ def publisher_main(ns: str, rate: float, duration: float, out: str) -> None:
         sent.append(time.time_ns())  # after the last input of the tick (all wheels)
     t_end = time.time_ns()
     Path(out).write_text(json.dumps({'sent': sent, 'start': t_start, 'end': t_end}))
+    for row in pubs:  # the last ticks are delivered before this process goes away
+        for p in row:
+            p.wait_for_all_acked(Duration(seconds=1.0))
+    time.sleep(0.3)
     node.destroy_node()
     rclpy.shutdown()
 
@@ -102,20 +119,28 @@ def run_executor(executor: str, rates: list[float], duration: float,
 
     ns = f'/bench_{executor}'
     env = _env()  # before rclpy.init below
-    node_proc = subprocess.Popen(
-        [*NODE_PREFIX, str(Path(sys.prefix) / 'bin' / 'tyre_node'), '--executor', executor,
-         '--ros-args', '--params-file', str(PARAMS), '-r', f'__ns:={ns}',
-         *([] if patch_decimation is None else ['-p', f'patch_decimation:={patch_decimation}'])],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    if executor == 'baseline':
+        cmd = [sys.executable, str(REPO / 'bench' / 'echo_node.py'), '--ros-args']
+    else:
+        cmd = [str(Path(sys.prefix) / 'bin' / 'tyre_node'), '--executor', executor,
+               '--ros-args', '--params-file', str(PARAMS)]
+        if patch_decimation is not None:
+            cmd += ['-p', f'patch_decimation:={patch_decimation}']
+    node_proc = subprocess.Popen([*NODE_PREFIX, *cmd, '-r', f'__ns:={ns}'], env=env,
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     rclpy.init()
     rx = rclpy.create_node('bench_receiver')
     received: dict[str, list[tuple[int, int]]] = {w: [] for w in WHEELS}
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     subs = []
     for w in WHEELS:
-        def cb(msg: WrenchStamped, w: str = w) -> None:
-            received[w].append((int(round(msg.wrench.force.z - FZ0)), time.time_ns()))
-        subs.append(rx.create_subscription(WrenchStamped, f'{ns}/{w}/wrench', cb, qos))
+        # raw: the receiver takes its timestamp first and decodes force.z with struct, so
+        # that its own work (it shares the 2 cores) adds as little as possible
+        def cb(raw: bytes, w: str = w) -> None:
+            t_rx = time.time_ns()
+            received[w].append((int(round(wrench_force_z(raw) - FZ0)), t_rx))
+        subs.append(rx.create_subscription(WrenchStamped, f'{ns}/{w}/wrench', cb, qos,
+                                           raw=True))
     ex = EventsExecutor()
     ex.add_node(rx)
     rows = []
@@ -129,9 +154,13 @@ def run_executor(executor: str, rates: list[float], duration: float,
                 [sys.executable, __file__, '--role', 'publish', '--ns', ns, '--rate',
                  str(rate), '--duration', str(duration), '--out', out], env=env)
             cpu_samples = []
+            next_cpu = 0
             while pub.poll() is None:
-                ex.spin_once(timeout_sec=0.05)
-                cpu_samples.append((time.time_ns(), _cpu_s(node_proc.pid)))
+                ex.spin_once(timeout_sec=0.05)  # one event per call
+                now = time.time_ns()
+                if now >= next_cpu:  # not after every wrench: /proc reads delay the next one
+                    cpu_samples.append((now, _cpu_s(node_proc.pid)))
+                    next_cpu = now + CPU_SAMPLE_NS
             # drain: until nothing new arrives for 0.5 s (at most 3 s), so that wrenches
             # still queued in the receiver are not counted as lost
             hard_end = time.monotonic() + 3.0
@@ -188,8 +217,13 @@ def run_executor(executor: str, rates: list[float], duration: float,
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--role', default='bench', choices=['bench', 'publish'])
-    parser.add_argument('--executor', choices=['events', 'single_threaded', 'both'],
-                        default='both')
+    parser.add_argument('--executor',
+                        choices=['events', 'single_threaded', 'both', 'baseline'],
+                        default='both',
+                        help='tyre_node executor; baseline: bench/echo_node.py instead of '
+                             'tyre_node (the floor of this harness)')
+    parser.add_argument('--repeat', type=int, default=1,
+                        help='runs per executor; prints the median of each figure too')
     parser.add_argument('--rates', type=float, nargs='+',
                         default=[250.0, 500.0, 750.0, 1000.0, 1500.0])
     parser.add_argument('--duration', type=float, default=4.0, help='s per rate')
@@ -212,11 +246,24 @@ def main() -> None:
     print(f'tyre_node benchmark: 4 wheels x 4 Float64 inputs per tick, {args.duration:g} s per '
           f'rate, {os.cpu_count()} cores')
     for executor in executors:
-        rows = run_executor(executor, args.rates, args.duration, args.patch_decimation)
-        clean = [r['rate'] for r in rows if r['lost'] == 0]
-        best = max(clean) if clean else None
-        print(f'  -> {executor}: highest rate with no lost tick: '
-              f'{best if best is not None else "none"} Hz', flush=True)
+        runs = [run_executor(executor, args.rates, args.duration, args.patch_decimation)
+                for _ in range(args.repeat)]
+        for rows in runs:
+            clean = [r['rate'] for r in rows if r['lost'] == 0]
+            best = max(clean) if clean else None
+            print(f'  -> {executor}: highest rate with no lost tick: '
+                  f'{best if best is not None else "none"} Hz', flush=True)
+        if args.repeat > 1:
+            for i, rate in enumerate(args.rates):
+                same = [rows[i] for rows in runs]
+                med = {k: statistics.median(r[k] for r in same)
+                       for k in ('lost', 'p50_ms', 'p99_ms', 'cpu')}
+                spread = [r['p99_ms'] for r in same]
+                print(f'  == {executor} {rate:7.0f} Hz over {len(same)} runs: median lost '
+                      f'{med["lost"]:g}, runs with loss {sum(r["lost"] > 0 for r in same)}, '
+                      f'median p50 {med["p50_ms"]:.3f} ms, median p99 {med["p99_ms"]:.3f} ms '
+                      f'(min {min(spread):.3f}, max {max(spread):.3f}), median CPU '
+                      f'{med["cpu"]:.1f} %', flush=True)
 
 
 if __name__ == '__main__':

@@ -27,6 +27,7 @@ from rclpy.exceptions import (
 )
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
 
 from tyre_ros.core.errors import TyreRosError
@@ -80,12 +81,20 @@ def make_executor(kind: str) -> Executor:
 def spin(executor: Executor, stop: StopRequest) -> None:
     """Spin until a stop is requested or the context is shut down.
 
-    ``spin_once`` with a timeout in a loop, for every executor: the loop has to look at
-    ``stop`` between callbacks, and ``EventsExecutor.spin()`` of rclpy 7.1.6 busy-waits
-    (100 % of a core when idle) and does not return on SIGINT.
+    The loop looks at ``stop`` at least every ``SPIN_TIMEOUT_S``. The single-threaded
+    executor runs one callback per ``spin_once``. The EventsExecutor's ``spin_once`` also
+    runs one event, and going back to Python after each cost ~8 % of the node's time at
+    8000 inputs/s; its ``spin_until_future_complete`` with a timeout runs every event for
+    that long in C++ instead (a fresh future each time: it is never completed, and one
+    reused for hours would collect a done-callback per call). Its ``spin()`` is not used:
+    in rclpy 7.1.6 it takes no timeout, busy-waits when idle and does not return on SIGINT.
     """
+    if isinstance(executor, SingleThreadedExecutor):
+        while rclpy.ok() and not stop.requested:
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        return
     while rclpy.ok() and not stop.requested:
-        executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        executor.spin_until_future_complete(Future(), timeout_sec=SPIN_TIMEOUT_S)
 
 
 def _parse(argv: Sequence[str]) -> argparse.Namespace:

@@ -16,6 +16,7 @@ tool uses); the maths is ``TyreModel.evaluate``; parameters and their live valid
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, Final, Protocol
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -75,6 +76,9 @@ class TyreNode(Node):
         self._patch_every: int = int(values['patch_decimation'])
         self._counters = {w: WheelCounters() for w in self._wheels}
         self._patch_count = dict.fromkeys(self._wheels, 0)
+        #: patches decided but not yet published (see ``_flush_patches``)
+        self._pending_patches: list[tuple[str, int, Mapping[str, Any], int, str]] = []
+        self._flush_posted = False
         self._recorder: Recorder | None = None
         self._node_clock = self.get_clock()
 
@@ -212,9 +216,42 @@ class TyreNode(Node):
                 n = self._patch_count[wheel] + 1
                 self._patch_count[wheel] = n
                 if n % patch_every == 0:
-                    patch = self._patch_enc[wheel].encode(s.t_ns, patch_columns, i,
-                                                          model.kind)
-                    self._publish_raw(self._patch_pub[wheel], patch, s.t_ns)
+                    self._pending_patches.append((wheel, s.t_ns, patch_columns, i, model.kind))
+        if self._pending_patches and not self._flush_posted:
+            self._post_flush()
+
+    def _post_flush(self) -> None:
+        """Publish the pending patches after the events already queued.
+
+        A wrench is what a controller waits for; a patch (~3x the encoding and a second
+        publish) is for people and plots. The EventsExecutor runs a task after the events
+        queued before it, so the inputs of the other wheels that arrived during this
+        computation are served, and their wrenches published, before these patches. One
+        task serves every patch decided until it runs. Without an executor (or if it will
+        not take the task) the patches go out at once.
+        """
+        executor = self.executor
+        if executor is not None:
+            try:
+                executor.create_task(self._flush_patches)
+                self._flush_posted = True
+                return
+            except Exception as exc:  # a shut-down executor: publish now instead
+                self.get_logger().debug(f'patch task not posted ({exc}); publishing now')
+        self._flush_patches()
+
+    def _flush_patches(self) -> None:
+        """Encode and publish (and record) every pending patch, in the order decided."""
+        self._flush_posted = False
+        pending, self._pending_patches = self._pending_patches, []
+        for wheel, t_ns, columns, index, kind in pending:
+            try:
+                raw = self._patch_enc[wheel].encode(t_ns, columns, index, kind)
+            except Exception as exc:  # never lose the other patches (or the node) over one
+                self.get_logger().error(f'{wheel}/patch not encoded: {exc}',
+                                        throttle_duration_sec=5.0)
+                continue
+            self._publish_raw(self._patch_pub[wheel], raw, t_ns)
 
     def _publish_raw(self, publisher: Publisher, raw: bytes, t_ns: int) -> None:
         """The single exit point of every published message: CDR bytes, published and (when
@@ -339,7 +376,13 @@ class TyreNode(Node):
                                OUTPUT_QOS)
 
     def close(self) -> None:
-        """Flush and close the recorder (if any)."""
+        """Publish the pending patches, then flush and close the recorder (if any)."""
+        pending = len(self._pending_patches)
+        try:
+            self._flush_patches()
+        except Exception as exc:  # e.g. the context is already shut down
+            self.get_logger().warning(f'{pending} pending patches not all published at '
+                                      f'shutdown: {exc}')
         recorder, self._recorder = self._recorder, None
         if recorder is not None:
             recorder.close()
