@@ -6,8 +6,10 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import hypothesis.strategies as st
 import numpy as np
 import pytest
+from hypothesis import given, settings
 
 pytest.importorskip('rclpy')
 from mcap_ros2.reader import read_ros2_messages  # noqa: E402
@@ -222,6 +224,37 @@ def test_diagnostic_array_encoder_matches_rclpy() -> None:
                                    values=[KeyValue(key=k, value=x) for k, x in v])
                   for lv, n, m, h, v in statuses]
     assert len(serialize_message(ref)) == len(raw)
+
+
+_TEXT = st.text(alphabet=st.characters(codec='utf-8', exclude_characters='\x00'),
+                max_size=13)
+
+
+@settings(max_examples=300, deadline=None)
+@given(name=_TEXT, hardware_id=_TEXT, frame=_TEXT, new_frame=st.none() | _TEXT,
+       message=_TEXT, level=st.integers(0, 3), t_ns=st.integers(0, 2 ** 31 * 10 ** 9 - 1),
+       pairs=st.lists(st.tuples(_TEXT, _TEXT), max_size=7))
+def test_single_status_encoder_matches_the_generic_one_and_rclpy(
+        name: str, hardware_id: str, frame: str, new_frame: str | None, message: str,
+        level: int, t_ns: int, pairs: list[tuple[str, str]]) -> None:
+    """The patch encoder's pre-encoded pieces give the very bytes of ``diagnostic_array``
+    (which the test above checks against rclpy), for any string lengths (every alignment),
+    multi-byte text and a frame id changed after construction."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+
+    from tyre_ros.bag.cdr_write import SingleStatusEncoder, diagnostic_array
+    encoder = SingleStatusEncoder(name, hardware_id, [k for k, _ in pairs], frame)
+    if new_frame is not None:
+        encoder.frame_id = frame = new_frame
+    raw = encoder.encode(t_ns, level, message, [v for _, v in pairs])
+    assert raw == diagnostic_array(t_ns, frame, [(level, name, message, hardware_id, pairs)])
+    msg = deserialize_message(raw, DiagnosticArray)
+    assert msg.header.frame_id == frame and len(msg.status) == 1
+    status = msg.status[0]
+    assert (status.level, status.name, status.message, status.hardware_id) == (
+        bytes([level]), name, message, hardware_id)
+    assert [(kv.key, kv.value) for kv in status.values] == pairs
 
 
 def test_comparison_pairs_repeated_stamps_in_order(tmp_path: Path) -> None:

@@ -3,7 +3,8 @@
 
 ``wrench_stamped_batch`` encodes many ``geometry_msgs/msg/WrenchStamped`` of one frame id in
 one numpy pass (the layout is fixed once the frame id is); ``diagnostic_array`` encodes one
-``diagnostic_msgs/msg/DiagnosticArray`` with ``struct``.
+``diagnostic_msgs/msg/DiagnosticArray`` with ``struct``, and ``SingleStatusEncoder`` the
+node's patch message (one status, fixed keys) from pre-encoded pieces.
 """
 
 from __future__ import annotations
@@ -87,6 +88,69 @@ def _strings(out: list[bytes], off: int, texts: Sequence[bytes]) -> int:
         out.append(b'\x00')
         off += pad + 5 + len(data)
     return off
+
+
+class _FixedString:
+    """A CDR string whose text never changes, pre-encoded for each alignment residue."""
+
+    __slots__ = ('chunks',)
+
+    def __init__(self, text: str) -> None:
+        data = text.encode()
+        body = _U32(len(data) + 1) + data + b'\x00'
+        self.chunks = tuple(_PADS[-r & 3] + body for r in range(4))  # by offset % 4
+
+
+class SingleStatusEncoder:
+    """A serialized DiagnosticArray with one status whose name, hardware id and keys are
+    fixed: the node's ``<wheel>/patch``. The fixed strings are encoded once; a message
+    costs the stamp, the message text and the values (~2x faster than
+    ``diagnostic_array``, byte for byte the same: the tests compare them)."""
+
+    __slots__ = ('_frame_id', '_frame', '_name', '_hardware_id', '_keys', '_n_values')
+
+    def __init__(self, name: str, hardware_id: str, keys: Sequence[str],
+                 frame_id: str = '') -> None:
+        self._name = _FixedString(name)
+        self._hardware_id = _FixedString(hardware_id)
+        self._keys = tuple(_FixedString(k) for k in keys)
+        self._n_values = _U32(len(self._keys))
+        self.frame_id = frame_id
+
+    @property
+    def frame_id(self) -> str:
+        return self._frame_id
+
+    @frame_id.setter
+    def frame_id(self, value: str) -> None:
+        data = value.encode()
+        # after the 8-byte stamp: the frame id string, then the status count (uint32)
+        off = 12 + len(data) + 1
+        self._frame = (_U32(len(data) + 1) + data + b'\x00' + _PADS[-off & 3] + _U32(1),
+                       (off + (-off & 3) + 4 + 1) & 3)  # residue after the level byte
+        self._frame_id = value
+
+    def encode(self, t_ns: int, level: int, message: str, values: Sequence[str]) -> bytes:
+        """``values`` in the order of the keys given at construction."""
+        frame, r = self._frame
+        out = [CDR_LE, struct.pack('<iI', t_ns // _NS, t_ns % _NS), frame,
+               bytes((level & 0xFF,)), self._name.chunks[r]]
+        r = (r + len(self._name.chunks[r])) & 3
+        data = message.encode()
+        out += [_PADS[-r & 3], _U32(len(data) + 1), data, b'\x00']
+        r = (r + (-r & 3) + 5 + len(data)) & 3
+        chunk = self._hardware_id.chunks[r]
+        r = (r + len(chunk)) & 3
+        out += [chunk, _PADS[-r & 3], self._n_values]
+        r = 0
+        for key, text in zip(self._keys, values, strict=True):
+            chunk = key.chunks[r]
+            data = text.encode()
+            # a key chunk ends on its NUL: pad to 4, then the value's length and bytes
+            r = (r + len(chunk)) & 3
+            out += [chunk, _PADS[-r & 3], _U32(len(data) + 1), data, b'\x00']
+            r = (5 + len(data)) & 3
+        return b''.join(out)
 
 
 def diagnostic_array(t_ns: int, frame_id: str,

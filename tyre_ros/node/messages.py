@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from tyre_ros.bag.cdr_write import WrenchStampedEncoder, diagnostic_array, float64_value
+from tyre_ros.bag.cdr_write import SingleStatusEncoder, WrenchStampedEncoder, float64_value
 from tyre_ros.core.conventions import regime_text
 
 __all__ = ['PatchEncoder', 'WrenchStampedEncoder', 'float64_value', 'format_value']
@@ -28,15 +28,35 @@ def format_value(key: str, value: Any) -> str:
 
 class PatchEncoder:
     """The serialized ``<wheel>/patch`` message of one wheel (DiagnosticArray, one status
-    whose KeyValues are the patch columns plus ``model``, message = the regime)."""
+    whose KeyValues are the patch columns plus ``model``, message = the regime).
+
+    The fixed strings (name, hardware id, keys) are encoded once per set of columns, so a
+    model switch (other columns) just adds an encoder."""
 
     def __init__(self, name: str, hardware_id: str, frame_id: str) -> None:
         self.name = name
         self.hardware_id = hardware_id
-        self.frame_id = frame_id
+        self._frame_id = frame_id
+        self._encoders: dict[tuple[str, ...], SingleStatusEncoder] = {}
+
+    @property
+    def frame_id(self) -> str:
+        return self._frame_id
+
+    @frame_id.setter
+    def frame_id(self, value: str) -> None:
+        self._frame_id = value
+        for encoder in self._encoders.values():
+            encoder.frame_id = value
 
     def encode(self, t_ns: int, columns: Mapping[str, Any], index: int, model: str) -> bytes:
-        values = []
+        keys = tuple(columns)
+        encoder = self._encoders.get(keys)
+        if encoder is None:
+            encoder = SingleStatusEncoder(self.name, self.hardware_id, (*keys, 'model'),
+                                          self._frame_id)
+            self._encoders[keys] = encoder
+        texts = []
         message = ''
         for key, column in columns.items():
             # ``item`` gives a Python scalar: its repr is much cheaper than numpy's
@@ -44,7 +64,6 @@ class PatchEncoder:
             text = format_value(key, value)
             if key == 'regime':
                 message = text
-            values.append((key, text))
-        values.append(('model', model))
-        return diagnostic_array(t_ns, self.frame_id,
-                                [(0, self.name, message, self.hardware_id, values)])
+            texts.append(text)
+        texts.append(model)
+        return encoder.encode(t_ns, 0, message, texts)
