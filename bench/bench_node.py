@@ -77,6 +77,7 @@ def publisher_main(ns: str, rate: float, duration: float, out: str) -> None:
     period = 1.0 / rate
     n_ticks = int(rate * duration)
     sent = []
+    late = []  # s from the planned send time to the end of the tick's publishing
     start = time.monotonic() + 0.05
     t_start = time.time_ns()
     for k in range(n_ticks):
@@ -91,8 +92,10 @@ def publisher_main(ns: str, rate: float, duration: float, out: str) -> None:
                 m[i].data = values[i]
                 row[i].publish(m[i])
         sent.append(time.time_ns())  # after the last input of the tick (all wheels)
+        late.append(time.monotonic() - target)
     t_end = time.time_ns()
-    Path(out).write_text(json.dumps({'sent': sent, 'start': t_start, 'end': t_end}))
+    Path(out).write_text(json.dumps({'sent': sent, 'start': t_start, 'end': t_end,
+                                       'late': late}))
     for row in pubs:  # the last ticks are delivered before this process goes away
         for p in row:
             p.wait_for_all_acked(Duration(seconds=1.0))
@@ -196,12 +199,18 @@ def run_executor(executor: str, rates: list[float], duration: float,
             p50 = lat[len(lat) // 2] if lat else float('nan')
             p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))] if lat else float('nan')
             achieved = len(sent) / ((t1 - t0) * 1e-9)
+            # the publisher's own lateness shows when the whole machine stalled: a tick
+            # published > 1 ms after its planned time was held up before the node saw it
+            late_ms = [x * 1e3 for x in data['late']]
+            stalls = sum(x > 1.0 for x in late_ms)
             rows.append({'rate': rate, 'achieved': achieved, 'ticks': len(sent),
-                         'lost': lost, 'p50_ms': p50, 'p99_ms': p99, 'cpu': 100.0 * cpu})
+                         'lost': lost, 'p50_ms': p50, 'p99_ms': p99, 'cpu': 100.0 * cpu,
+                         'sender_late': stalls, 'sender_late_max_ms': max(late_ms)})
             r = rows[-1]
             print(f'  {executor:15s} {rate:7.0f} Hz (sent {achieved:7.1f}/s) ticks {len(sent):6d} '
                   f'lost {lost:6d}  p50 {p50:6.3f} ms  p99 {p99:7.3f} ms  node CPU '
-                  f'{r["cpu"]:5.1f} %  (first lost tick {first_lost})', flush=True)
+                  f'{r["cpu"]:5.1f} %  (first lost tick {first_lost}; publisher > 1 ms late '
+                  f'{stalls} ticks, at most {max(late_ms):.1f} ms)', flush=True)
     finally:
         ex.shutdown()
         rx.destroy_node()
@@ -257,13 +266,14 @@ def main() -> None:
             for i, rate in enumerate(args.rates):
                 same = [rows[i] for rows in runs]
                 med = {k: statistics.median(r[k] for r in same)
-                       for k in ('lost', 'p50_ms', 'p99_ms', 'cpu')}
+                       for k in ('lost', 'p50_ms', 'p99_ms', 'cpu', 'sender_late')}
                 spread = [r['p99_ms'] for r in same]
                 print(f'  == {executor} {rate:7.0f} Hz over {len(same)} runs: median lost '
                       f'{med["lost"]:g}, runs with loss {sum(r["lost"] > 0 for r in same)}, '
                       f'median p50 {med["p50_ms"]:.3f} ms, median p99 {med["p99_ms"]:.3f} ms '
                       f'(min {min(spread):.3f}, max {max(spread):.3f}), median CPU '
-                      f'{med["cpu"]:.1f} %', flush=True)
+                      f'{med["cpu"]:.1f} %, median publisher-late ticks {med["sender_late"]:g}',
+                      flush=True)
 
 
 if __name__ == '__main__':

@@ -16,7 +16,8 @@ tool uses); the maths is ``TyreModel.evaluate``; parameters and their live valid
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import time
+from collections.abc import Callable, Mapping
 from typing import Any, Final, Protocol
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -81,6 +82,8 @@ class TyreNode(Node):
         self._flush_posted = False
         self._recorder: Recorder | None = None
         self._node_clock = self.get_clock()
+        self._now_ns: Callable[[], int] = time.time_ns
+        self._use_sim_time(bool(self.get_parameter('use_sim_time').value))
 
         record_path = str(values['record.path'])
         if record_path:
@@ -115,7 +118,7 @@ class TyreNode(Node):
         if self._recorder is not None:
             self._recorder_topics()
             self._recorder.on_parameters(self.get_fully_qualified_name(), dict(values),
-                                         new=True, t_ns=self._node_clock.now().nanoseconds)
+                                         new=True, t_ns=self._now_ns())
         self._diag_msg = DiagnosticArray()
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
         self._tick_timer = None
@@ -126,6 +129,16 @@ class TyreNode(Node):
             f'serving wheels {", ".join(self._wheels)} with the {self._model_text()} model, '
             f'publish_on={values["publish_on"]}, inputs {values["qos.reliability"]} '
             f'depth {values["qos.depth"]}')
+
+    def _use_sim_time(self, sim: bool) -> None:
+        """The node's time source, read once per input: the node clock under
+        ``use_sim_time``; otherwise ROS time is the system clock (rcl reads CLOCK_REALTIME,
+        as ``time.time_ns`` does) and ``time.time_ns`` costs 1/40 of ``Clock.now()``."""
+        if sim:
+            clock = self._node_clock
+            self._now_ns = lambda: clock.now().nanoseconds
+        else:
+            self._now_ns = time.time_ns
 
     # --- inputs ---------------------------------------------------------------------------
 
@@ -148,7 +161,7 @@ class TyreNode(Node):
 
     def _on_input(self, wheel: str, name: str, raw: bytes) -> None:
         """The single entry point of every input message (serialized Float64)."""
-        t_ns = self._node_clock.now().nanoseconds
+        t_ns = self._now_ns()
         recorder = self._recorder
         if recorder is not None:
             recorder.on_input(self._topic_names[(wheel, name)], raw, t_ns)
@@ -163,7 +176,7 @@ class TyreNode(Node):
             self._compute((sample,))
 
     def _on_tick(self) -> None:
-        samples = self._sync.tick(self._node_clock.now().nanoseconds)
+        samples = self._sync.tick(self._now_ns())
         if samples:
             self._compute(samples)
 
@@ -262,7 +275,7 @@ class TyreNode(Node):
             recorder.on_output(self._topic_names[publisher], raw, t_ns)
 
     def _publish_diagnostics(self) -> None:
-        t_ns = self._node_clock.now().nanoseconds
+        t_ns = self._now_ns()
         model = self._model_text()
         statuses = []
         for wheel in self._wheels:
@@ -317,7 +330,9 @@ class TyreNode(Node):
         if self._recorder is not None:
             self._recorder.on_parameters(
                 self.get_fully_qualified_name(), {n: values[n] for n in changed}, new=False,
-                t_ns=self._node_clock.now().nanoseconds)
+                t_ns=self._now_ns())
+        if 'use_sim_time' in changed:
+            self._use_sim_time(bool(values['use_sim_time']))
         if 'input_timeout' in changed:
             self._sync.input_timeout = float(values['input_timeout'])
         if 'patch_decimation' in changed:
