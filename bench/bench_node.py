@@ -35,6 +35,19 @@ _U32 = struct.Struct('<I')
 _F64 = struct.Struct('<d')
 
 
+def wrench_stamp_ns(raw: bytes) -> int:
+    """``header.stamp`` of a serialized WrenchStamped, in ns."""
+    sec, nanosec = struct.unpack_from('<iI', raw, 4)
+    return int(sec) * 1_000_000_000 + int(nanosec)
+
+
+def _percentiles(values: list[float]) -> tuple[float, float]:
+    values = sorted(values)
+    if not values:
+        return float('nan'), float('nan')
+    return values[len(values) // 2], values[min(len(values) - 1, int(0.99 * len(values)))]
+
+
 def wrench_force_z(raw: bytes) -> float:
     """``wrench.force.z`` of a serialized WrenchStamped (little-endian CDR: header stamp,
     frame_id string, then the six float64 aligned to 8 from the end of the 4-byte
@@ -133,7 +146,7 @@ def run_executor(executor: str, rates: list[float], duration: float,
                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     rclpy.init()
     rx = rclpy.create_node('bench_receiver')
-    received: dict[str, list[tuple[int, int]]] = {w: [] for w in WHEELS}
+    received: dict[str, list[tuple[int, int, int]]] = {w: [] for w in WHEELS}
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     subs = []
     for w in WHEELS:
@@ -141,7 +154,8 @@ def run_executor(executor: str, rates: list[float], duration: float,
         # that its own work (it shares the 2 cores) adds as little as possible
         def cb(raw: bytes, w: str = w) -> None:
             t_rx = time.time_ns()
-            received[w].append((int(round(wrench_force_z(raw) - FZ0)), t_rx))
+            received[w].append((int(round(wrench_force_z(raw) - FZ0)), t_rx,
+                                wrench_stamp_ns(raw)))
         subs.append(rx.create_subscription(WrenchStamped, f'{ns}/{w}/wrench', cb, qos,
                                            raw=True))
     ex = EventsExecutor()
@@ -181,23 +195,24 @@ def run_executor(executor: str, rates: list[float], duration: float,
             os.unlink(out)
             sent, t0, t1 = data['sent'], data['start'], data['end']
             lat = []
-            got = 0
+            after_stamp = []  # the wrench's stamp (node receive time of the completing
+            got = 0           # input) to its receipt: the node's own share and the way back
             for w in WHEELS:
                 seen = set()
-                for k, t_rx in received[w]:
+                for k, t_rx, stamp in received[w]:
                     if 0 <= k < len(sent) and k not in seen:
                         seen.add(k)
                         lat.append((t_rx - sent[k]) * 1e-6)
+                        after_stamp.append((t_rx - stamp) * 1e-6)
                 got += len(seen)
             lost = len(sent) * len(WHEELS) - got
             first_lost = min((k for w in WHEELS for k in set(range(len(sent))) -
-                              {k for k, _ in received[w]}), default=-1)
+                              {k for k, _, _ in received[w]}), default=-1)
             inside = [(t, c) for t, c in cpu_samples if t0 <= t <= t1]
             cpu = ((inside[-1][1] - inside[0][1]) / ((inside[-1][0] - inside[0][0]) * 1e-9)
                    if len(inside) > 1 else float('nan'))
-            lat.sort()
-            p50 = lat[len(lat) // 2] if lat else float('nan')
-            p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))] if lat else float('nan')
+            p50, p99 = _percentiles(lat)
+            s50, s99 = _percentiles(after_stamp)
             achieved = len(sent) / ((t1 - t0) * 1e-9)
             # the publisher's own lateness shows when the whole machine stalled: a tick
             # published > 1 ms after its planned time was held up before the node saw it
@@ -205,12 +220,14 @@ def run_executor(executor: str, rates: list[float], duration: float,
             stalls = sum(x > 1.0 for x in late_ms)
             rows.append({'rate': rate, 'achieved': achieved, 'ticks': len(sent),
                          'lost': lost, 'p50_ms': p50, 'p99_ms': p99, 'cpu': 100.0 * cpu,
-                         'sender_late': stalls, 'sender_late_max_ms': max(late_ms)})
+                         'sender_late': stalls, 'sender_late_max_ms': max(late_ms),
+                         'stamp_p50_ms': s50, 'stamp_p99_ms': s99})
             r = rows[-1]
             print(f'  {executor:15s} {rate:7.0f} Hz (sent {achieved:7.1f}/s) ticks {len(sent):6d} '
                   f'lost {lost:6d}  p50 {p50:6.3f} ms  p99 {p99:7.3f} ms  node CPU '
                   f'{r["cpu"]:5.1f} %  (first lost tick {first_lost}; publisher > 1 ms late '
-                  f'{stalls} ticks, at most {max(late_ms):.1f} ms)', flush=True)
+                  f'{stalls} ticks, at most {max(late_ms):.1f} ms; stamp to receipt p50 '
+                  f'{s50:.3f} ms p99 {s99:.3f} ms)', flush=True)
     finally:
         ex.shutdown()
         rx.destroy_node()
@@ -266,13 +283,16 @@ def main() -> None:
             for i, rate in enumerate(args.rates):
                 same = [rows[i] for rows in runs]
                 med = {k: statistics.median(r[k] for r in same)
-                       for k in ('lost', 'p50_ms', 'p99_ms', 'cpu', 'sender_late')}
+                       for k in ('lost', 'p50_ms', 'p99_ms', 'cpu', 'sender_late',
+                                 'stamp_p50_ms', 'stamp_p99_ms')}
                 spread = [r['p99_ms'] for r in same]
                 print(f'  == {executor} {rate:7.0f} Hz over {len(same)} runs: median lost '
                       f'{med["lost"]:g}, runs with loss {sum(r["lost"] > 0 for r in same)}, '
                       f'median p50 {med["p50_ms"]:.3f} ms, median p99 {med["p99_ms"]:.3f} ms '
                       f'(min {min(spread):.3f}, max {max(spread):.3f}), median CPU '
-                      f'{med["cpu"]:.1f} %, median publisher-late ticks {med["sender_late"]:g}',
+                      f'{med["cpu"]:.1f} %, median publisher-late ticks {med["sender_late"]:g}, '
+                      f'stamp to receipt median p50 {med["stamp_p50_ms"]:.3f} ms p99 '
+                      f'{med["stamp_p99_ms"]:.3f} ms',
                       flush=True)
 
 
