@@ -236,10 +236,11 @@ class TyreNode(Node):
     def _post_flush(self) -> None:
         """Publish the pending patches after the events already queued.
 
-        A wrench is what a controller waits for; a patch (~3x the encoding and a second
-        publish) is for people and plots. The EventsExecutor runs a task after the events
-        queued before it, so the inputs of the other wheels that arrived during this
-        computation are served, and their wrenches published, before these patches. One
+        A wrench is what a controller waits for; a patch (~13 us to format and encode,
+        against 0.4 us for a wrench, and a second publish) is for people and plots. The
+        EventsExecutor runs a task after the events queued before it, so the inputs of the
+        other wheels that arrived during this computation are served, and their wrenches
+        published, before these patches. One
         task serves every patch decided until it runs. Without an executor (or if it will
         not take the task) the patches go out at once.
         """
