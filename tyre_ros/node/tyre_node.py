@@ -240,9 +240,9 @@ class TyreNode(Node):
         against 0.4 us for a wrench, and a second publish) is for people and plots. The
         EventsExecutor runs a task after the events queued before it, so the inputs of the
         other wheels that arrived during this computation are served, and their wrenches
-        published, before these patches. One
-        task serves every patch decided until it runs. Without an executor (or if it will
-        not take the task) the patches go out at once.
+        published, before these patches. One task serves every patch decided until it
+        runs. Without an executor (or if it will not take the task) the patches go out at
+        once.
         """
         executor = self.executor
         if executor is not None:
