@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import signal
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -189,19 +189,31 @@ def test_bad_params_file_fails_with_one_line(tmp_path: Path) -> None:
     assert 'mu_x0' in err and '(0, 5]' in err, err
 
 
+def recording_node(tmp_path: Path, tester: Tester, ns: str,
+                   wheels: Sequence[str]) -> tuple[NodeProcess, Path]:
+    """A node recording to ``tmp_path/run``, with ``tester`` publishing to and listening on
+    ``wheels`` (discovered and warmed up)."""
+    bag = tmp_path / 'run'
+    proc = start(tmp_path, ns, '-p', f'record.path:={bag}', '-p', 'qos.reliability:=reliable')
+    try:
+        tester.publishers(ns, wheels)
+        tester.listen(ns, wheels)
+        tester.wait_discovery()
+        tester.warm_up(wheels)
+    except BaseException:
+        proc.kill()
+        raise
+    return proc, bag
+
+
 def test_stop_during_a_stream_keeps_every_tick_whole(tmp_path: Path, tester: Tester) -> None:
     """SIGINT while all four wheels stream: the node stops between callbacks, so every
     recorded wrench has its patch (same stamp) and the bag closes with both."""
     bag_module = pytest.importorskip('tyre_ros.bag.reader')
     ns = '/test_stop_stream'
-    bag = tmp_path / 'run'
-    proc = start(tmp_path, ns, '-p', f'record.path:={bag}', '-p', 'qos.reliability:=reliable')
+    proc, bag = recording_node(tmp_path, tester, ns, WHEELS)
     try:
         t = tester
-        t.publishers(ns, WHEELS)
-        t.listen(ns, WHEELS)
-        t.wait_discovery()
-        t.warm_up(WHEELS)
         for tick in range(400):
             for i, wheel in enumerate(WHEELS):
                 t.send(wheel, inputs_for(tick % 20, i))
@@ -223,14 +235,9 @@ def test_stop_during_a_stream_keeps_every_tick_whole(tmp_path: Path, tester: Tes
 def test_recording_to_a_bag(tmp_path: Path, tester: Tester) -> None:
     bag_module = pytest.importorskip('tyre_ros.bag.reader')
     ns = '/test_record'
-    bag = tmp_path / 'run'
-    proc = start(tmp_path, ns, '-p', f'record.path:={bag}', '-p', 'qos.reliability:=reliable')
+    proc, bag = recording_node(tmp_path, tester, ns, ['fl'])
     try:
         t = tester
-        t.publishers(ns, ['fl'])
-        t.listen(ns, ['fl'])
-        t.wait_discovery()
-        t.warm_up(['fl'])
         for tick in range(5):
             n = len(t.wrenches['fl'])
             t.send('fl', inputs_for(tick, 0))
