@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import signal
+import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -214,12 +215,21 @@ def test_stop_during_a_stream_keeps_every_tick_whole(tmp_path: Path, tester: Tes
     proc, bag = recording_node(tmp_path, tester, ns, WHEELS)
     try:
         t = tester
-        for tick in range(400):
+        deadline = time.monotonic() + 30.0
+        signalled_at = None
+        tick = 0
+        while signalled_at is None or tick < signalled_at + 100:
             for i, wheel in enumerate(WHEELS):
                 t.send(wheel, inputs_for(tick % 20, i))
-            if tick == 300:  # the node is busy with ticks when the signal arrives
-                proc.proc.send_signal(signal.SIGINT)
             t.executor.spin_once(timeout_sec=0.0)
+            # the signal goes while the node is busy with ticks: once it has answered 50
+            # of them (at tick 300 at the earliest), and 100 more ticks follow it
+            if signalled_at is None and tick >= 300 and (
+                    sum(len(t.wrenches[w]) for w in WHEELS) >= 50
+                    or time.monotonic() > deadline):
+                proc.proc.send_signal(signal.SIGINT)
+                signalled_at = tick
+            tick += 1
         rc = proc.proc.wait(15)
     finally:
         proc.kill()
