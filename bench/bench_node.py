@@ -7,8 +7,14 @@ receives the wrenches and reads the node's CPU time from /proc. For each rate it
 lost wheel-ticks, p50/p99 latency from the last input of a tick to its wrench, and the
 node's CPU use; the highest rate with no lost tick is marked.
 
+It also reports how late the publisher itself was (a machine stall shows there first) and
+the share of the latency after the node received the wheel's last input (the wrench stamp).
+``--executor baseline`` measures ``bench/echo_node.py`` (a node that only republishes) in
+the same harness: the floor of DDS, rclpy and this machine.
+
     .venv/bin/python bench/bench_node.py                       # both executors
     .venv/bin/python bench/bench_node.py --executor events --rates 500 1000 --duration 5
+    .venv/bin/python bench/bench_node.py --executor baseline --rates 500 --repeat 3
 """
 
 from __future__ import annotations
