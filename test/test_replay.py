@@ -3,6 +3,7 @@ reference bags through --map, outputs read back by independent readers."""
 
 from __future__ import annotations
 
+import math
 import shutil
 from pathlib import Path
 
@@ -316,3 +317,15 @@ def test_replay_options_go_through_the_core_validator(tmp_path: Path,
                  '--set', 'mu_x0=-1']) == 2
     err = capsys.readouterr().err
     assert 'mu_x0' in err and '(0, 5]' in err and 'Traceback' not in err
+
+
+def test_wrench_fz_is_one_rule_for_the_node_and_the_replay() -> None:
+    """The node's float path and the replay's array path of ``wrench_fz`` give the same
+    Fz: the load, 0 (not -0) when airborne."""
+    from tyre_ros.core.conventions import wrench_fz
+    loads = [3000.0, 1e-300, 0.0, -0.0, -5.0, -np.inf]
+    floats = [wrench_fz(x) for x in loads]
+    assert floats == [3000.0, 1e-300, 0.0, 0.0, 0.0, 0.0]
+    assert all(type(x) is float and math.copysign(1.0, x) == 1.0 for x in floats)
+    array = wrench_fz(np.array(loads))
+    assert array.tolist() == floats and not np.signbit(array).any()

@@ -10,7 +10,8 @@ Everything in tyre_ros follows ``MODEL.md`` section 1:
   driving, 0 free rolling, -1 locked wheel.
 * ``alpha`` is the slip angle, tan(alpha) = Vy/|Vx|. Positive alpha gives negative Fy and, at
   small slip, positive Mz.
-* ``fz`` is the vertical load, >= 0; zero or less means the wheel is off the ground.
+* ``fz`` is the vertical load, >= 0; zero or less means the wheel is off the ground. A
+  published wrench carries it as force z (``wrench_fz``: the load, 0 when airborne).
 * Outputs: Fx positive = traction, Fy, Mz (aligning moment) in the same frame.
 
 Status codes are shared by every model so that the node, the CLI and the replay tool report
@@ -21,7 +22,10 @@ from __future__ import annotations
 
 import enum
 import math
-from typing import Final
+from typing import Final, overload
+
+import numpy as np
+import numpy.typing as npt
 
 #: Input names, in the order the CLI and the node use them, with their units.
 INPUT_UNITS: Final[dict[str, str]] = {
@@ -116,3 +120,17 @@ def regime_text(code: int) -> str:
         return REGIME_TEXT[Regime(int(code))]
     except ValueError:
         return f'unknown regime {code}'
+
+
+@overload
+def wrench_fz(load: float) -> float: ...
+@overload
+def wrench_fz(load: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]: ...
+
+
+def wrench_fz(load: float | npt.NDArray[np.float64]) -> float | npt.NDArray[np.float64]:
+    """Force z of a published wrench: the vertical load, 0 when the wheel is airborne
+    (``load <= 0``). A float stays a float (the node's per-message path)."""
+    if isinstance(load, float):
+        return load if load > 0.0 else 0.0
+    return np.where(load > 0.0, load, 0.0)

@@ -31,6 +31,7 @@ from rclpy.serialization import serialize_message
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64
 
+from tyre_ros.core.conventions import wrench_fz
 from tyre_ros.core.errors import TyreModelError
 from tyre_ros.core.models import TyreModel
 from tyre_ros.core.sync import ALL_INPUTS, InputSync, Sample
@@ -79,7 +80,6 @@ class TyreNode(Node):
         self._patch_count = dict.fromkeys(self._wheels, 0)
         #: patches decided but not yet published (see ``_flush_patches``)
         self._pending_patches: list[tuple[str, int, Mapping[str, Any], int, str]] = []
-        self._flush_posted = False
         self._recorder: Recorder | None = None
         self._node_clock = self.get_clock()
         self._now_ns: Callable[[], int] = time.time_ns
@@ -211,7 +211,9 @@ class TyreNode(Node):
         fx, fy, mz = result.fx.tolist(), result.fy.tolist(), result.mz.tolist()
         mx, my = result.mx.tolist(), result.my.tolist()
         patch_every = self._patch_every
-        patch_columns = result.patch_columns() if patch_every else {}
+        patch_columns: Mapping[str, Any] | None = None  # built when a patch is due
+        pending = self._pending_patches
+        task_posted = bool(pending)  # a non-empty list always has its flush task posted
         for i, s in enumerate(samples):
             wheel = s.wheel
             counters = self._counters[wheel]
@@ -220,17 +222,18 @@ class TyreNode(Node):
             if code:
                 counters.count_invalid(code)
                 continue
-            fz = s.fz if s.fz > 0.0 else 0.0
-            raw = self._wrench_enc[wheel].encode(s.t_ns, fx[i], fy[i], fz, mx[i], my[i],
-                                                 mz[i])
+            raw = self._wrench_enc[wheel].encode(s.t_ns, fx[i], fy[i], wrench_fz(s.fz), mx[i],
+                                                 my[i], mz[i])
             self._publish_raw(self._wrench_pub[wheel], raw, s.t_ns)
             counters.published += 1
             if patch_every:
                 n = self._patch_count[wheel] + 1
                 self._patch_count[wheel] = n
                 if n % patch_every == 0:
-                    self._pending_patches.append((wheel, s.t_ns, patch_columns, i, model.kind))
-        if self._pending_patches and not self._flush_posted:
+                    if patch_columns is None:
+                        patch_columns = result.patch_columns()
+                    pending.append((wheel, s.t_ns, patch_columns, i, model.kind))
+        if pending and not task_posted:
             self._post_flush()
 
     def _post_flush(self) -> None:
@@ -248,7 +251,6 @@ class TyreNode(Node):
         if executor is not None:
             try:
                 executor.create_task(self._flush_patches)
-                self._flush_posted = True
                 return
             except Exception as exc:  # a shut-down executor: publish now instead
                 self.get_logger().debug(f'patch task not posted ({exc}); publishing now')
@@ -256,7 +258,6 @@ class TyreNode(Node):
 
     def _flush_patches(self) -> None:
         """Encode and publish (and record) every pending patch, in the order decided."""
-        self._flush_posted = False
         pending, self._pending_patches = self._pending_patches, []
         for wheel, t_ns, columns, index, kind in pending:
             try:

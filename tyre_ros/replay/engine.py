@@ -20,7 +20,7 @@ import numpy.typing as npt
 
 from tyre_ros.bag import Bag
 from tyre_ros.bag.errors import BagError
-from tyre_ros.core.conventions import Status
+from tyre_ros.core.conventions import Status, wrench_fz
 from tyre_ros.core.models import ModelResult, TyreModel
 from tyre_ros.core.sync import InputSync
 from tyre_ros.replay.inputs import Layout, collect
@@ -32,9 +32,9 @@ INPUT_COLUMNS = ('speed', 'slip', 'alpha', 'fz', 'camber')
 def wrench_values(result: ModelResult, fz: npt.NDArray[np.float64],
                   ok: npt.NDArray[np.bool_]) -> list[npt.NDArray[np.float64]]:
     """The six WrenchStamped values of the valid samples, as the node publishes them:
-    force (Fx, Fy, Fz) with Fz the load (0 when airborne), torque (Mx, My, Mz)."""
+    force (Fx, Fy, ``wrench_fz``), torque (Mx, My, Mz)."""
     return [np.asarray(result.fx)[ok], np.asarray(result.fy)[ok],
-            np.maximum(np.asarray(fz)[ok], 0.0), np.asarray(result.mx)[ok],
+            wrench_fz(np.asarray(fz)[ok]), np.asarray(result.mx)[ok],
             np.asarray(result.my)[ok], np.asarray(result.mz)[ok]]
 
 
