@@ -205,11 +205,11 @@ def test_truncated_and_corrupt_recordings(tmp_path: Path,
     shutil.rmtree(tmp_path / 'o1')
 
 
-def test_diagnostic_array_encoder_matches_rclpy() -> None:
+def test_reference_diagnostic_array_encoder_matches_rclpy() -> None:
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     from rclpy.serialization import deserialize_message
 
-    from tyre_ros.bag.cdr_write import diagnostic_array
+    from cdr_reference import diagnostic_array
     statuses = [(1, 'tyre_node: fl patch', 'partial_sliding', 'fl',
                  [('a', '0.1'), ('regime', 'rolling'), ('xyz', '')]),
                 (2, 'n', '', 'hw' * 3, [])]
@@ -244,7 +244,9 @@ def test_single_status_encoder_matches_the_generic_one_and_rclpy(
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.serialization import deserialize_message
 
-    from tyre_ros.bag.cdr_write import SingleStatusEncoder, diagnostic_array
+    from cdr_reference import diagnostic_array
+
+    from tyre_ros.bag.cdr_write import SingleStatusEncoder
     encoder = SingleStatusEncoder(name, hardware_id, [k for k, _ in pairs], frame)
     if new_frame is not None:
         encoder.frame_id = frame = new_frame
