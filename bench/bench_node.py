@@ -23,7 +23,6 @@ import argparse
 import json
 import os
 import statistics
-import struct
 import subprocess
 import sys
 import tempfile
@@ -37,14 +36,24 @@ INPUTS = ('speed', 'slip', 'alpha', 'fz')
 FZ0 = 3000.0
 CLK_TCK = os.sysconf('SC_CLK_TCK')
 CPU_SAMPLE_NS = 50_000_000
-_U32 = struct.Struct('<I')
-_F64 = struct.Struct('<d')
 
 
-def wrench_stamp_ns(raw: bytes) -> int:
-    """``header.stamp`` of a serialized WrenchStamped, in ns."""
-    sec, nanosec = struct.unpack_from('<iI', raw, 4)
-    return int(sec) * 1_000_000_000 + int(nanosec)
+def decode_wrenches(received: list[tuple[bytes, int]]) -> list[tuple[int, int, int]]:
+    """(tick, receive time, stamp in ns) of received serialized WrenchStamped: the tick is
+    ``force.z - FZ0``; decoded with the package's CDR field extractor."""
+    from tyre_ros.bag.cdr import FieldExtractor
+    from tyre_ros.bag.msgdefs import full_definition_text
+    if not received:
+        return []
+    schema = 'geometry_msgs/msg/WrenchStamped'
+    text = full_definition_text(schema)
+    raws = [raw for raw, _ in received]
+    fz, sec, nanosec = (FieldExtractor(schema, text, path).extract_many(raws)
+                        for path in ('wrench.force.z', 'header.stamp.sec',
+                                     'header.stamp.nanosec'))
+    return [(int(round(z - FZ0)), t_rx, int(s) * 1_000_000_000 + int(n))
+            for (_, t_rx), z, s, n in zip(received, fz.tolist(), sec.tolist(),
+                                          nanosec.tolist(), strict=True)]
 
 
 def _percentiles(values: list[float]) -> tuple[float, float]:
@@ -52,16 +61,6 @@ def _percentiles(values: list[float]) -> tuple[float, float]:
     if not values:
         return float('nan'), float('nan')
     return values[len(values) // 2], values[min(len(values) - 1, int(0.99 * len(values)))]
-
-
-def wrench_force_z(raw: bytes) -> float:
-    """``wrench.force.z`` of a serialized WrenchStamped (little-endian CDR: header stamp,
-    frame_id string, then the six float64 aligned to 8 from the end of the 4-byte
-    encapsulation header)."""
-    body = 4
-    n = _U32.unpack_from(raw, body + 8)[0]
-    pos = (12 + n + 7) & ~7
-    return float(_F64.unpack_from(raw, body + pos + 16)[0])
 
 
 def _env() -> dict[str, str]:
@@ -152,16 +151,14 @@ def run_executor(executor: str, rates: list[float], duration: float,
                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     rclpy.init()
     rx = rclpy.create_node('bench_receiver')
-    received: dict[str, list[tuple[int, int, int]]] = {w: [] for w in WHEELS}
+    received: dict[str, list[tuple[bytes, int]]] = {w: [] for w in WHEELS}
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     subs = []
     for w in WHEELS:
-        # raw: the receiver takes its timestamp first and decodes force.z with struct, so
-        # that its own work (it shares the 2 cores) adds as little as possible
+        # raw: the receiver only takes its timestamp and keeps the bytes (it shares the
+        # 2 cores, so its own work must add as little as possible); decoded after the run
         def cb(raw: bytes, w: str = w) -> None:
-            t_rx = time.time_ns()
-            received[w].append((int(round(wrench_force_z(raw) - FZ0)), t_rx,
-                                wrench_stamp_ns(raw)))
+            received[w].append((raw, time.time_ns()))
         subs.append(rx.create_subscription(WrenchStamped, f'{ns}/{w}/wrench', cb, qos,
                                            raw=True))
     ex = EventsExecutor()
@@ -203,17 +200,18 @@ def run_executor(executor: str, rates: list[float], duration: float,
             lat = []
             after_stamp = []  # the wrench's stamp (node receive time of the completing
             got = 0           # input) to its receipt: the node's own share and the way back
+            answered: dict[str, set[int]] = {}
             for w in WHEELS:
-                seen = set()
-                for k, t_rx, stamp in received[w]:
+                seen = answered[w] = set()
+                for k, t_rx, stamp in decode_wrenches(received[w]):
                     if 0 <= k < len(sent) and k not in seen:
                         seen.add(k)
                         lat.append((t_rx - sent[k]) * 1e-6)
                         after_stamp.append((t_rx - stamp) * 1e-6)
                 got += len(seen)
             lost = len(sent) * len(WHEELS) - got
-            first_lost = min((k for w in WHEELS for k in set(range(len(sent))) -
-                              {k for k, _, _ in received[w]}), default=-1)
+            first_lost = min((k for w in WHEELS for k in set(range(len(sent))) - answered[w]),
+                             default=-1)
             inside = [(t, c) for t, c in cpu_samples if t0 <= t <= t1]
             cpu = ((inside[-1][1] - inside[0][1]) / ((inside[-1][0] - inside[0][0]) * 1e-9)
                    if len(inside) > 1 else float('nan'))

@@ -12,7 +12,6 @@ EventsExecutor), and on each wheel's ``fz`` it publishes a serialized WrenchStam
 from __future__ import annotations
 
 import signal
-import struct
 import sys
 from typing import Any
 
@@ -24,11 +23,10 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from std_msgs.msg import Float64
 
-from tyre_ros.bag.cdr_write import WrenchStampedEncoder
+from tyre_ros.bag.cdr_write import WrenchStampedEncoder, float64_value
 
 WHEELS = ('fl', 'fr', 'rl', 'rr')
 INPUTS = ('speed', 'slip', 'alpha', 'fz')
-_F64 = struct.Struct('<d')
 
 
 def main() -> None:
@@ -46,7 +44,7 @@ def main() -> None:
         clock = node.get_clock()
 
         def on_fz(raw: bytes, pub: Any = pub, enc: Any = enc, clock: Any = clock) -> None:
-            fz = _F64.unpack_from(raw, 4)[0]
+            fz = float64_value(raw)
             pub.publish(enc.encode(clock.now().nanoseconds, 0.0, 0.0, fz, 0.0, 0.0, 0.0))
 
         for name in INPUTS:
