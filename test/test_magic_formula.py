@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -144,22 +145,21 @@ def _kya_formula(t: TirTyre, fz: float) -> float:
 
 
 @pytest.mark.parametrize('fz', [2000.0, 4000.0, 7000.0])
-def test_slip_stiffness_is_the_slope_at_zero_slip(book_tyre: TirTyre, fz: float) -> None:
+@pytest.mark.parametrize(('inp', 'force', 'stiffness', 'formula'), [
+    ('slip', 'fx', 'kxk', _kxk_formula),     # slip stiffness: dFx/dkappa at kappa = 0
+    ('alpha', 'fy', 'kya', _kya_formula),    # cornering stiffness: dFy/dalpha at 0 (< 0)
+])
+def test_stiffness_is_the_slope_at_zero(book_tyre: TirTyre, fz: float, inp: str, force: str,
+                                        stiffness: str,
+                                        formula: Callable[[TirTyre, float], float]) -> None:
     h = 1e-6
-    r = evaluate_mf(book_tyre, vx=20.0, slip=np.array([-h, 0.0, h]), fz=fz)
-    slope = (r.fx[2] - r.fx[0]) / (2 * h)
-    assert slope == pytest.approx(_kxk_formula(book_tyre, fz), rel=1e-6)
-    assert r.kxk[1] == pytest.approx(_kxk_formula(book_tyre, fz), rel=1e-12)
-
-
-@pytest.mark.parametrize('fz', [2000.0, 4000.0, 7000.0])
-def test_cornering_stiffness_is_the_slope_at_zero_alpha(book_tyre: TirTyre, fz: float) -> None:
-    h = 1e-6
-    r = evaluate_mf(book_tyre, vx=20.0, alpha=np.array([-h, 0.0, h]), fz=fz)
-    slope = (r.fy[2] - r.fy[0]) / (2 * h)
-    assert slope == pytest.approx(_kya_formula(book_tyre, fz), rel=1e-6)
-    assert r.kya[1] == pytest.approx(_kya_formula(book_tyre, fz), rel=1e-12)
-    assert r.kya[1] < 0.0
+    r = evaluate_mf(book_tyre, vx=20.0, fz=fz, **{inp: np.array([-h, 0.0, h])})
+    values = getattr(r, force)
+    slope = (values[2] - values[0]) / (2 * h)
+    assert slope == pytest.approx(formula(book_tyre, fz), rel=1e-6)
+    assert getattr(r, stiffness)[1] == pytest.approx(formula(book_tyre, fz), rel=1e-12)
+    if inp == 'alpha':
+        assert r.kya[1] < 0.0
 
 
 def test_slopes_with_shifts_at_the_shifted_origin(mfeval_tyre: TirTyre) -> None:

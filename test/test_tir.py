@@ -183,6 +183,18 @@ def test_tyre_is_frozen() -> None:
 
 # -- units ------------------------------------------------------------------------------------
 
+#: dimensionless coefficients: the same in both unit systems
+UNITLESS_COEFFICIENTS = '''[LATERAL_COEFFICIENTS]
+PKY1 = -15
+PKY2 = 2
+PCY1 = 1.3
+PDY1 = 1
+[LONGITUDINAL_COEFFICIENTS]
+PCX1 = 1.6
+PDX1 = 1
+PKX1 = 16
+'''
+
 SI_FILE = '''[UNITS]
 LENGTH = 'meter'
 FORCE = 'newton'
@@ -210,16 +222,7 @@ ALPMIN = -0.2617993877991494
 ALPMAX = 0.2617993877991494
 [VERTICAL_FORCE_RANGE]
 FZMAX = 8000
-[LATERAL_COEFFICIENTS]
-PKY1 = -15
-PKY2 = 2
-PCY1 = 1.3
-PDY1 = 1
-[LONGITUDINAL_COEFFICIENTS]
-PCX1 = 1.6
-PDX1 = 1
-PKX1 = 16
-'''
+''' + UNITLESS_COEFFICIENTS
 
 MM_FILE = '''[UNITS]
 LENGTH = 'mm'
@@ -248,16 +251,7 @@ ALPMIN = -15
 ALPMAX = 15
 [VERTICAL_FORCE_RANGE]
 FZMAX = 8
-[LATERAL_COEFFICIENTS]
-PKY1 = -15
-PKY2 = 2
-PCY1 = 1.3
-PDY1 = 1
-[LONGITUDINAL_COEFFICIENTS]
-PCX1 = 1.6
-PDX1 = 1
-PKX1 = 16
-'''
+''' + UNITLESS_COEFFICIENTS
 
 
 def test_units_are_converted_to_si_once(tmp_path: Path) -> None:
