@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -294,6 +295,15 @@ def test_schema_and_dataclass_agree() -> None:
         assert spec.description and spec.unit
     assert BrushParams(mu_x0=1).mu_x0 == 1.0 and isinstance(BrushParams(mu_x0=1).mu_x0, float)
     assert defaults.with_overrides(['mu_x0=0.7']).mu_x0 == 0.7
+
+
+def test_readme_parameter_table_is_the_schema() -> None:
+    """The README's brush-parameter table is ``schema_markdown()``, word for word."""
+    from tyre_ros.core.params import schema_markdown
+    readme = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
+    table = schema_markdown()
+    assert table.count('\n') == len(BRUSH_SCHEMA) + 1
+    assert table in readme, 'README table out of date: paste schema_markdown() output'
 
 
 def test_explicit_paths_and_batch_invariance_of_the_scalar_path() -> None:

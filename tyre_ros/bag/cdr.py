@@ -160,7 +160,7 @@ class FieldExtractor:
         self.schema_name = schema_name
         self.path = path
         self.root, self.types = parse_schema(schema_name, schema_text)
-        self._steps, self._leaf = self._resolve(path)
+        self._steps = self._resolve(path)
         self._walker = _Walker(self.types)
         self.fixed_offsets = self._fixed_offsets()
 
@@ -187,7 +187,7 @@ class FieldExtractor:
         return BagError(f'{why}; numeric fields of {self.schema_name}: {listed}',
                         source=self.schema_name, key=self.path)
 
-    def _resolve(self, path: str) -> tuple[list[_Step], str]:
+    def _resolve(self, path: str) -> list[_Step]:
         type_name = self.root
         steps: list[_Step] = []
         parts = path.split('.') if path else []
@@ -220,7 +220,7 @@ class FieldExtractor:
                 raise self._unknown(f'{path} is a {type_name}, not a number')
             if not last and (type_name in PRIMITIVES or type_name in STRING_TYPES):
                 raise self._unknown(f'{name} is a {type_name} and has no fields')
-        return steps, type_name
+        return steps
 
     def _fixed_offsets(self) -> list[tuple[int, str]] | None:
         """[(offset, primitive)] of the leaf (two for Time), or None when offsets vary."""

@@ -59,7 +59,6 @@ class TopicInfo:
     serialization_format: str
     qos_profiles: list[QosProfile]
     type_hash: str = ''
-    schema_encoding: str = ''
     schema_text: str = ''
 
     @property
@@ -89,7 +88,6 @@ class _McapFile:
     start: int | None = None
     end: int | None = None
     truncated: bool = False
-    used_summary: bool = False
     warnings: list[str] = field(default_factory=list)
 
 
@@ -258,7 +256,6 @@ def _read_summary(mf: _McapFile, fh: BinaryIO, size: int) -> bool:
         record = fh.read(length)
         for opcode, _, body in _iter_records(record, f'{where}: metadata at {offset}'):
             _handle_definition(mf, opcode, body, where)
-    mf.used_summary = True
     return True
 
 
@@ -508,7 +505,7 @@ def _topics_of(mf: _McapFile) -> dict[str, TopicInfo]:
             topics[topic].message_count += count
             continue
         topics[topic] = TopicInfo(topic, schema[0], count, encoding, qos,
-                                  meta.get('topic_type_hash', ''), schema[1], schema[2])
+                                  meta.get('topic_type_hash', ''), schema[2])
     return topics
 
 

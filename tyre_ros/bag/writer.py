@@ -172,18 +172,13 @@ class _DirectSink:
 
     def __init__(self, path: Path) -> None:
         self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-        self._pos = 0
 
     def write(self, data: bytes | bytearray | memoryview) -> int:
         view = memoryview(data)
         while view:
             written = os.write(self._fd, view)
             view = view[written:]
-            self._pos += written
         return len(data)
-
-    def tell(self) -> int:
-        return self._pos
 
     def flush(self) -> None:
         return None

@@ -34,7 +34,7 @@ from typing import Final, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from .conventions import ALPHA_LIMIT, SLIP_LOCKED, Regime, Status, regime_text, status_text
+from .conventions import ALPHA_LIMIT, SLIP_LOCKED, Regime, Status, status_text
 from .params import BrushParams
 
 FloatArray = npt.NDArray[np.float64]
@@ -96,10 +96,6 @@ class BrushResult(NamedTuple):
     def reasons(self) -> list[str]:
         """One human-readable status per sample (flattened), e.g. ``'ok'``."""
         return [status_text(int(code)) for code in self.status.ravel()]
-
-    def regime_names(self) -> list[str]:
-        """One regime name per sample (flattened)."""
-        return [regime_text(int(code)) for code in self.regime.ravel()]
 
 
 #: The patch-state fields of ``BrushResult``.
