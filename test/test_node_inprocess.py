@@ -72,3 +72,40 @@ def test_patches_follow_the_queued_work(node: TyreNode) -> None:
     node.close()  # shutdown publishes what is pending
     assert published[-2:] == ['/rl/wrench', '/rl/patch']
     executor.shutdown()
+
+
+def test_tester_drops_late_answers_to_warm_up_ticks() -> None:
+    """The tester helper: an answer to a resent warm-up tick that arrives after the warm-up
+    (recognised by its load) is dropped with its patch; everything else is kept."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import WrenchStamped
+    from test_node_support import WARM_UP_FZ, Tester
+
+    def wrench(fz: float, nanosec: int) -> WrenchStamped:
+        m = WrenchStamped()
+        m.wrench.force.z = fz
+        m.header.stamp.nanosec = nanosec
+        return m
+
+    def patch(nanosec: int) -> DiagnosticArray:
+        m = DiagnosticArray()
+        m.header.stamp.nanosec = nanosec
+        return m
+
+    t = Tester('tester_warm_up')
+    try:
+        t.warming_up = True
+        t._on_wrench('fl', wrench(WARM_UP_FZ, 1))
+        t._on_patch('fl', patch(1))
+        assert len(t.wrenches['fl']) == len(t.patches['fl']) == 1
+        t.warming_up = False
+        t.wrenches['fl'].clear()
+        t.patches['fl'].clear()
+        t._on_wrench('fl', wrench(WARM_UP_FZ, 2))  # late answer to a resend
+        t._on_patch('fl', patch(2))
+        t._on_wrench('fl', wrench(3000.0, 3))       # the test's own tick
+        t._on_patch('fl', patch(3))
+        assert [m.header.stamp.nanosec for m in t.wrenches['fl']] == [3]
+        assert [m.header.stamp.nanosec for m in t.patches['fl']] == [3]
+    finally:
+        t.close()

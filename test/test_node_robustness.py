@@ -163,7 +163,7 @@ def test_timer_policy_serves_all_wheels(tmp_path: Path, tester: Tester) -> None:
         t.publishers(ns, ['fl', 'rr'])
         t.listen(ns, ['fl', 'rr'])
         t.wait_discovery()
-        t.warm_up(['fl', 'rr'])
+        t.warm_up(['fl', 'rr'], input_timeout=0.0)  # timer mode: no pairing to wait out
         t.send('fl', inputs_for(1, 0))
         t.send('rr', inputs_for(2, 3))
         assert t.spin_until(lambda: len(t.wrenches['fl']) >= 5 and len(t.wrenches['rr']) >= 5)

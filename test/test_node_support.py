@@ -19,6 +19,7 @@ from typing import Any
 
 import pytest
 import rclpy
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.context import Context
@@ -29,6 +30,12 @@ from std_msgs.msg import Float64
 
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = REPO / 'config' / 'tyre_node.yaml'
+#: ``input_timeout`` of the shipped params file
+SHIPPED_INPUT_TIMEOUT = float(
+    yaml.safe_load(PARAMS.read_text())['/**/tyre_node']['ros__parameters']['input_timeout'])
+#: The load of the warm-up tick: no test tick uses it, so its answers are recognisable.
+WARM_UP_FZ = 2345.0
+WARM_UP_INPUTS = {'speed': 10.0, 'slip': -0.1, 'alpha': 0.08, 'fz': WARM_UP_FZ}
 NODE_EXE = Path(sys.prefix) / 'bin' / 'tyre_node'
 INPUTS = ('speed', 'slip', 'alpha', 'fz')
 WHEELS = ('fl', 'fr', 'rl', 'rr')
@@ -93,6 +100,9 @@ class Tester:
         self.diagnostics: list[DiagnosticArray] = []
         self.pubs: dict[tuple[str, str], Any] = {}
         self.subs: list[Any] = []
+        self.warming_up = False
+        #: stamps of the answers to warm-up ticks (recognised by their load, WARM_UP_FZ)
+        self.warm_up_stamps: set[tuple[int, int]] = set()
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -124,13 +134,25 @@ class Tester:
         for wheel in wheels:
             self.subs.append(self.node.create_subscription(
                 WrenchStamped, f'{ns}/{wheel}/wrench',
-                lambda m, w=wheel: self.wrenches[w].append(m), RELIABLE))
+                lambda m, w=wheel: self._on_wrench(w, m), RELIABLE))
             self.subs.append(self.node.create_subscription(
                 DiagnosticArray, f'{ns}/{wheel}/patch',
-                lambda m, w=wheel: self.patches[w].append(m), RELIABLE))
+                lambda m, w=wheel: self._on_patch(w, m), RELIABLE))
         if diagnostics:
             self.subs.append(self.node.create_subscription(
                 DiagnosticArray, '/diagnostics', self.diagnostics.append, RELIABLE))
+
+    def _on_wrench(self, wheel: str, msg: WrenchStamped) -> None:
+        if msg.wrench.force.z == WARM_UP_FZ:
+            self.warm_up_stamps.add((msg.header.stamp.sec, msg.header.stamp.nanosec))
+            if not self.warming_up:
+                return  # a late answer to a resent warm-up tick: not the test's
+        self.wrenches[wheel].append(msg)
+
+    def _on_patch(self, wheel: str, msg: DiagnosticArray) -> None:
+        stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        if self.warming_up or stamp not in self.warm_up_stamps:
+            self.patches[wheel].append(msg)
 
     def wait_discovery(self, timeout: float = 20.0) -> None:
         """Every input publisher and every subscription matched."""
@@ -140,18 +162,31 @@ class Tester:
                                      if 'diagnostics' not in s.topic_name), timeout)
         assert ok, 'discovery of tyre_node did not complete'
 
-    def warm_up(self, wheels: Iterable[str], timeout: float = 20.0) -> None:
+    def warm_up(self, wheels: Iterable[str], timeout: float = 20.0,
+                input_timeout: float = SHIPPED_INPUT_TIMEOUT) -> None:
         """Resend one valid tick until every wheel answers (best-effort links need the
-        subscriber side to have matched too), then forget those wrenches."""
+        subscriber side to have matched too), then forget those wrenches.
+
+        A resent tick whose first copy was only late reaches the node twice. Late answers
+        carry the warm-up load and are dropped, with their patches, when they arrive. The
+        duplicated inputs matter too: under ``all_inputs`` an input received twice would
+        pair with the next tick's other three inputs. So after a resend the warm-up waits
+        out the node's ``input_timeout``; the duplicate is then stale, that pairing is
+        withheld, and the test's first tick computes from its own four inputs (timer mode
+        does not pair: pass 0)."""
         wheels = list(wheels)
         deadline = time.monotonic() + timeout
+        self.warming_up = True
+        sends = 0
         while not all(self.wrenches[w] for w in wheels):
             assert time.monotonic() < deadline, f'no wrench for {wheels} during warm-up'
             for w in wheels:
                 if not self.wrenches[w]:
-                    self.send(w, inputs_for(0, 0))
+                    self.send(w, WARM_UP_INPUTS)
+            sends += 1
             self.spin_until(lambda: all(self.wrenches[w] for w in wheels), 0.3)
-        self.spin_for(0.05)
+        self.spin_for(0.05 if sends == 1 else input_timeout + 0.2)
+        self.warming_up = False
         for w in wheels:
             self.wrenches[w].clear()
             self.patches[w].clear()

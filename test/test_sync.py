@@ -154,3 +154,22 @@ def test_constant_inputs_never_need_refreshing() -> None:
     assert sync.feed('w', 'speed', 11.0, 10**9) is None      # alpha not refreshed yet
     late = sync.feed('w', 'alpha', 0.02, 10**9 + 1)
     assert late is not None and late.speed == 11.0           # the constants are never stale
+
+
+def test_all_inputs_a_duplicated_input_pairs_with_the_next_tick_until_it_is_stale() -> None:
+    """``all_inputs`` counts refreshes, not ticks: an input received twice counts as
+    refreshed for the next tick, whose other three inputs then compute with it. Once it is
+    older than ``input_timeout`` that pairing is withheld and the phase is restored."""
+    sync = InputSync(['w'], 'all_inputs', input_timeout=0.5)
+    assert len(feed_tick(sync, 'w', 0, 0)) == 1
+    sync.feed('w', 'fz', tick_values(0)['fz'], 1 * MS)          # the duplicate
+    out = feed_tick(sync, 'w', 1, 10 * MS, order=('speed', 'slip', 'alpha'))
+    assert len(out) == 1 and out[0].speed == tick_values(1)['speed']
+    assert out[0].fz == tick_values(0)['fz']                   # paired with the old load
+    # the same duplicate, gone stale before the next tick: that tick computes on its own
+    sync = InputSync(['w'], 'all_inputs', input_timeout=0.5)
+    feed_tick(sync, 'w', 0, 0)
+    sync.feed('w', 'fz', tick_values(0)['fz'], 1 * MS)
+    out = feed_tick(sync, 'w', 1, 700 * MS)
+    assert [s.fz for s in out] == [tick_values(1)['fz']]
+    assert sync.wheels['w'].withheld_stale == 1
