@@ -24,8 +24,35 @@ def test_package_xml_declares_what_the_code_imports() -> None:
     assert {'rclpy', 'geometry_msgs', 'std_msgs', 'diagnostic_msgs', 'rcl_interfaces',
             'python3-numpy', 'python3-yaml'} <= deps
     tests = {e.text for e in root.findall('test_depend')}
-    assert {'python3-pytest', 'ament_flake8', 'ament_pep257'} <= tests
+    assert {'python3-pytest', 'python3-hypothesis'} <= tests
     assert (REPO / 'resource' / 'tyre_ros').exists()
+    assert (REPO / 'LICENSE').is_file() and root.findtext('license') == 'Apache-2.0'
+    assert 'Apache License' in (REPO / 'LICENSE').read_text(encoding='utf-8')[:200]
+
+
+ROSDEP = REPO.parent / 'shared' / 'refdata' / 'rosdep'
+
+
+def _keys(*names: str) -> set[str]:
+    keys: set[str] = set()
+    for name in names:
+        for line in (ROSDEP / name).read_text(encoding='utf-8').splitlines():
+            if line.strip() and not line.startswith('#'):
+                keys.add(line.strip())
+    return keys
+
+
+def test_every_package_xml_dependency_is_a_rosdep_key_or_a_jazzy_package() -> None:
+    if not (ROSDEP / 'jazzy-packages.txt').is_file():
+        pytest.skip(f'{ROSDEP} is not here')
+    known = _keys('base-keys.txt', 'python-keys.txt', 'jazzy-packages.txt')
+    assert {'rclpy', 'python3-numpy', 'mcap-ros2-support'} <= known  # the lists are real
+    assert 'python3-zstandard' not in known
+    root = ET.parse(REPO / 'package.xml').getroot()
+    deps = [(e.tag, e.text) for e in root.iter() if e.tag.endswith('depend')]
+    assert deps
+    unknown = [(tag, text) for tag, text in deps if text not in known]
+    assert not unknown, f'rosdep install would fail on {unknown}'
 
 
 def _sources(dest: Path) -> None:
