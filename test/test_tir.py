@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -318,3 +319,119 @@ def test_missing_required_key(key: str, tmp_path: Path) -> None:
 def test_unreadable_file() -> None:
     with pytest.raises(TyreModelError, match='cannot read'):
         load_tir('/nonexistent/dir/x.tir')
+
+
+# -- quoted and non-numeric values of numeric keys (issue 13 item 11) -----------------------
+
+def _numeric_lines(text: str) -> list[tuple[int, str, str]]:
+    """(line number, key, value) of every known numeric key outside [UNITS] in ``text``."""
+    found = []
+    section = ''
+    for number, raw in enumerate(text.splitlines(), start=1):
+        line = raw.split('$')[0].split('!')[0].strip()
+        if line.startswith('['):
+            section = line.strip('[]').strip().upper()
+        elif '=' in line and section != 'UNITS':
+            key, value = (part.strip() for part in line.split('=', 1))
+            if key.upper() in KNOWN_KEYS:
+                found.append((number, key.upper(), value))
+    return found
+
+
+def _mutate(text: str, number: int, new_value: str) -> str:
+    lines = text.splitlines(keepends=True)
+    key = lines[number - 1].split('=', 1)[0]
+    lines[number - 1] = f'{key}= {new_value}   $ mutated\n'
+    return ''.join(lines)
+
+
+def _mutation_sources() -> list[Path]:
+    return [CONFIG_TIR] + [p for p in (MFEVAL_TIR, TIR_DIR / 'Sedan_Pac02Tire.tir',
+                                       TIR_DIR / 'MagicFormula62_Parameters.tir') if p.exists()]
+
+
+@pytest.mark.parametrize('source', _mutation_sources(), ids=lambda p: p.name)
+@pytest.mark.parametrize('quote', ["'", '"'])
+def test_quoted_number_of_a_numeric_key_is_rejected_with_file_line_key_value(
+        source: Path, quote: str, tmp_path: Path) -> None:
+    """Every numeric key of the shipped and reference files, its value quoted, in a copy
+    written to disk: a TyreModelError naming file:line, the key and the value (never a
+    silent fallback to the default, never 'required key missing')."""
+    text = source.read_text(encoding='latin-1')
+    lines = _numeric_lines(text)
+    assert len(lines) > 50
+    for number, key, value in lines:
+        path = tmp_path / f'{source.stem}_{number}.tir'
+        quoted = f'{quote}{value}{quote}'
+        path.write_text(_mutate(text, number, quoted), encoding='latin-1')
+        with pytest.raises(TyreModelError, match='is quoted text') as info:
+            load_tir(path)
+        err = info.value
+        assert (err.source, err.line, err.key) == (str(path), number, key)
+        assert f'{path}:{number}: {key}: value {quoted}' in str(err)
+        assert 'without quotes' in str(err)
+
+
+@pytest.mark.parametrize('bad', ["'abc'", 'abc', "''", '"1,5"', '1,5', '0x10', 'nan', 'inf',
+                                 '1e999', "'-'", '--1', '1e', 'D3'])
+@pytest.mark.parametrize('key', ['PKY1', 'FNOMIN', 'UNLOADED_RADIUS', 'LONGVL', 'FITTYP',
+                                 'FZMAX', 'VERTICAL_STIFFNESS'])
+def test_non_numeric_value_of_a_numeric_key_names_file_line_key_value(
+        key: str, bad: str, tmp_path: Path) -> None:
+    text = CONFIG_TIR.read_text()
+    number = next(n for n, k, _v in _numeric_lines(text) if k == key)
+    path = tmp_path / 'mutated.tir'
+    path.write_text(_mutate(text, number, bad))
+    with pytest.raises(TyreModelError) as info:
+        load_tir(path)
+    err = info.value
+    assert (err.source, err.line, err.key) == (str(path), number, key)
+    assert str(err).startswith(f'{path}:{number}: {key}: value ')
+    assert bad in str(err)
+
+
+def test_the_issue_reproducers() -> None:
+    """PKY1 = '-15' used to load with PKY1 = 0 (Fy = 0, status ok); FNOMIN = '4000' used to
+    report 'required key FNOMIN is missing'."""
+    with pytest.raises(TyreModelError, match=r"bad\.tir:8: PKY1: value '-15' is quoted"):
+        parse_tir(MINIMAL + "[LATERAL_COEFFICIENTS]\nPKY1 = '-15'\n", source='bad.tir')
+    with pytest.raises(TyreModelError, match=r"bad\.tir:6: FNOMIN: value '4000' is quoted"):
+        parse_tir(MINIMAL.replace('4000', "'4000'"), source='bad.tir')
+
+
+def test_text_values_stay_text() -> None:
+    """Quotes still make text for text keys, unknown keys and [UNITS] (quoted or not)."""
+    text = ("[UNITS]\nLENGTH = mm\nFORCE = 'kN'\nMASS = kg\n" + MINIMAL.replace('0.3', '300')
+            .replace('4000', '4') + "[MODEL]\nTYRESIDE = 'LEFT'\nMY_NOTE = '-15'\n")
+    tyre = parse_tir(text)
+    assert tyre['UNLOADED_RADIUS'] == pytest.approx(0.3) and tyre['FNOMIN'] == 4000.0
+    assert tyre.strings['TYRESIDE'] == 'LEFT' and tyre.strings['MY_NOTE'] == '-15'
+    assert tyre.units == {'LENGTH': 'mm', 'FORCE': 'kN', 'MASS': 'kg'}
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.data())
+def test_random_value_mutations_never_load_a_silent_default(data: st.DataObject) -> None:
+    """Any text put in place of a numeric value either parses as that number or raises
+    TyreModelError at that line: the key never silently takes another value."""
+    text = CONFIG_TIR.read_text()
+    number, key, _value = data.draw(st.sampled_from(_numeric_lines(text)))
+    words = st.text(st.characters(blacklist_categories=('Cs', 'Cc'), blacklist_characters='$!'),
+                    min_size=1, max_size=12)
+    numbers = st.one_of(st.floats(allow_nan=False, allow_infinity=False).map(repr),
+                        st.integers(-10**6, 10**6).map(str))
+    quoted = numbers.map(lambda v: f"'{v}'")
+    new = data.draw(st.one_of(words, numbers, quoted).filter(lambda v: v.strip() != ''))
+    stripped = new.strip()
+    is_number = re.fullmatch(r'[+-]?(\d+\.?\d*|\.\d+)([eEdD][+-]?\d+)?', stripped) is not None
+    try:
+        tyre = parse_tir(_mutate(text, number, new), source='m.tir')
+    except TyreModelError as err:
+        assert err.source == 'm.tir'
+        if not is_number:  # a number may break a cross-key rule (FZMIN > FZMAX) elsewhere
+            assert (err.line, err.key) == (number, key)
+        return
+    assert is_number
+    assert tyre.given(key)
+    if not any(KNOWN_KEYS[key][1]) and key != 'FITTYP':  # dimensionless: stored as written
+        assert tyre[key] == float(stripped.replace('d', 'e').replace('D', 'e'))

@@ -14,7 +14,9 @@ dimensionless (TNO defines them for SI inputs) and are never converted.
 Keys the file does not give take the MF defaults of ``KNOWN_KEYS`` (scaling factors 1,
 coefficients 0, a few documented exceptions) and are listed in ``TirTyre.defaulted``;
 keys this reader does not know are kept (numbers in ``params``, text in ``strings``) and
-listed in ``TirTyre.unknown``. Every problem raises ``TyreModelError`` naming the file and
+listed in ``TirTyre.unknown``. A numeric key takes only an unquoted number: a quoted
+value (``PKY1 = '-15'``) is text in this format and is an error, as is any other
+non-numeric value. Every problem raises ``TyreModelError`` naming the file and
 line; nothing half-loaded is ever returned.
 """
 
@@ -252,7 +254,14 @@ def _strip_comment(text: str) -> str:
     return text
 
 
-def _parse_value(raw: str, *, source: str, line: int, key: str) -> float | str:
+def _parse_value(raw: str, *, source: str, line: int, key: str,
+                 numeric: bool) -> float | str:
+    """One value: a float, or the text of a quoted string or of an unknown key's word.
+
+    ``numeric`` (a known numeric key outside ``[UNITS]``) accepts only an unquoted number:
+    a quoted value is text in the TYDEX/ADAMS format (TNO writes numbers unquoted; MFeval's
+    ``str2double`` turns ``'-15'`` into NaN), so it is rejected rather than guessed at.
+    """
     value = raw.strip()
     if not value:
         raise TyreModelError('missing value after "="', source=source, line=line, key=key)
@@ -260,6 +269,11 @@ def _parse_value(raw: str, *, source: str, line: int, key: str) -> float | str:
         if len(value) < 2 or value[-1] != value[0]:
             raise TyreModelError(f'unterminated quoted string {value!r}', source=source,
                                  line=line, key=key)
+        if numeric:
+            hint = ('write the number without quotes' if _NUMBER_RE.match(value[1:-1].strip())
+                    else 'expected an unquoted number')
+            raise TyreModelError(f'value {value} is quoted text, but {key} is a numeric key '
+                                 f'({hint})', source=source, line=line, key=key)
         return value[1:-1].strip()
     if _NUMBER_RE.match(value):
         number = float(value.replace('d', 'e').replace('D', 'e'))
@@ -267,10 +281,10 @@ def _parse_value(raw: str, *, source: str, line: int, key: str) -> float | str:
             raise TyreModelError(f'value {value!r} is not finite', source=source, line=line,
                                  key=key)
         return number
-    if key in KNOWN_KEYS:
+    if numeric:
         raise TyreModelError(f'value {value!r} is not a number', source=source, line=line,
                              key=key)
-    return value  # unquoted text of an unknown key: kept as text
+    return value  # unquoted text of an unknown key or a unit name: kept as text
 
 
 def _unit_factor(dim: tuple[int, ...], factors: Mapping[str, float]) -> float:
@@ -355,10 +369,12 @@ def parse_tir(text: str, *, source: str = '<string>') -> TirTyre:
                                  line=number)
         key = match.group(1).upper()
         if section == 'UNITS':
-            value = _parse_value(match.group(2), source=source, line=number, key=key)
+            value = _parse_value(match.group(2), source=source, line=number, key=key,
+                                 numeric=False)
             units[key] = str(value)
             continue
-        value = _parse_value(match.group(2), source=source, line=number, key=key)
+        value = _parse_value(match.group(2), source=source, line=number, key=key,
+                             numeric=key in KNOWN_KEYS)
         if isinstance(value, str):
             strings[key] = value
             numbers.pop(key, None)
