@@ -10,7 +10,7 @@ Levels, per wheel and diagnostics period:
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -48,10 +48,12 @@ class WheelCounters:
 
 def wheel_status(name: str, hardware_id: str, counters: WheelCounters, freshness: Freshness,
                  received: Mapping[str, int], period_s: float, model: str,
-                 withheld_stale: int) -> DiagnosticStatus:
+                 withheld_stale: int, extra: Sequence[tuple[str, str]] = ()
+                 ) -> DiagnosticStatus:
     """The status of one wheel; advances the counters' period snapshot.
 
-    ``received`` counts the messages of each input since start (``InputSync`` keeps them).
+    ``received`` counts the messages of each input since start (``InputSync`` keeps them);
+    ``extra`` key/values are appended (the tyre dynamics of ``WheelDynamics.summary``).
     """
     c = counters
     computed = c.computed - c._prev_computed
@@ -91,6 +93,7 @@ def wheel_status(name: str, hardware_id: str, counters: WheelCounters, freshness
     ]
     for code, count in sorted(c.invalid.items()):
         values.append(KeyValue(key=f'invalid: {_status_name(code)}', value=str(count)))
+    values += [KeyValue(key=k, value=v) for k, v in extra]
     return DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id,
                             values=values)
 

@@ -27,6 +27,7 @@ from rcl_interfaces.msg import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from tyre_ros.core.dynamics_state import DYNAMICS_MODES
 from tyre_ros.core.errors import TyreModelError
 from tyre_ros.core.models import MODEL_KINDS, TyreModel
 from tyre_ros.core.params import BRUSH_SCHEMA, BrushParams, ParamSpec
@@ -60,6 +61,11 @@ SETTINGS: Final[tuple[Setting, ...]] = (
     Setting('magic_formula.tir_file', '',
             'Path of the .tir property file used by the magic_formula model. Can change '
             'live: the file is loaded and checked first, a bad file is rejected.'),
+    Setting('dynamics', 'steady',
+            'Tyre dynamics: steady (steady-state forces) | relaxation (first-order '
+            'relaxation of the slips over the distance travelled, MODEL.md section 7; a '
+            'wheel starts from the steady state of its inputs). Can change live.',
+            choices=DYNAMICS_MODES),
     Setting('publish_on', 'all_inputs',
             'When to compute: all_inputs (once every input of a wheel is refreshed), '
             'any_input (on every input), timer (rate_hz, all wheels in one call). Read-only.',

@@ -29,9 +29,11 @@ from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.serialization import serialize_message
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Header
+from std_srvs.srv import Trigger
 
 from tyre_ros.core.conventions import wrench_fz
+from tyre_ros.core.dynamics_state import WheelDynamics
 from tyre_ros.core.errors import TyreModelError
 from tyre_ros.core.models import TyreModel
 from tyre_ros.core.sync import ALL_INPUTS, InputSync, Sample
@@ -75,6 +77,8 @@ class TyreNode(Node):
 
         self._wheels: list[str] = [str(w) for w in values['wheels']]
         self._sync = InputSync(self._wheels, values['publish_on'], values['input_timeout'])
+        self._dynamics = WheelDynamics(self._wheels, str(values['dynamics']),
+                                       float(values['input_timeout']))
         self._patch_every: int = int(values['patch_decimation'])
         self._counters = {w: WheelCounters() for w in self._wheels}
         self._patch_count = dict.fromkeys(self._wheels, 0)
@@ -113,7 +117,12 @@ class TyreNode(Node):
             for name in ALL_INPUTS:
                 self._subscribe(wheel, name, qos)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', OUTPUT_QOS)
-        for pub in [*self._wrench_pub.values(), *self._patch_pub.values(), self._diag_pub]:
+        #: one message per ~/reset_dynamics call (stamp = when), recorded for the replay
+        self._reset_pub = self.create_publisher(Header, '~/dynamics_reset', OUTPUT_QOS)
+        self._reset_srv = self.create_service(Trigger, '~/reset_dynamics',
+                                              self._on_reset_dynamics)
+        for pub in [*self._wrench_pub.values(), *self._patch_pub.values(), self._diag_pub,
+                    self._reset_pub]:
             self._topic_names[pub] = pub.topic_name
         if self._recorder is not None:
             self._recorder_topics()
@@ -194,10 +203,8 @@ class TyreNode(Node):
     def _compute(self, samples: tuple[Sample, ...] | list[Sample]) -> None:
         model = self._model  # one read: a live swap takes effect at the next computation
         try:
-            result = model.evaluate(
-                vx=[s.speed for s in samples], slip=[s.slip for s in samples],
-                alpha=[s.alpha for s in samples], fz=[s.fz for s in samples],
-                camber=[s.camber for s in samples])
+            # steady: model.evaluate; relaxation: step_transient from each wheel's state
+            result = self._dynamics.evaluate(model, samples)
         except Exception as exc:  # a model must never stop the node
             for s in samples:
                 c = self._counters[s.wheel]
@@ -285,12 +292,29 @@ class TyreNode(Node):
             statuses.append(wheel_status(
                 f'{self.get_name()}: {wheel}', wheel, self._counters[wheel],
                 self._sync.freshness(wheel, t_ns), w.received, DIAGNOSTICS_PERIOD, model,
-                w.withheld_stale))
+                w.withheld_stale, extra=self._dynamics.summary(wheel)))
         msg = self._diag_msg
         msg.header.stamp.sec = t_ns // 1_000_000_000
         msg.header.stamp.nanosec = t_ns % 1_000_000_000
         msg.status = statuses
         self._publish_raw(self._diag_pub, serialize_message(msg), t_ns)
+
+    def _on_reset_dynamics(self, request: Trigger.Request,
+                           response: Trigger.Response) -> Trigger.Response:
+        """``~/reset_dynamics``: every wheel starts from the steady state of its inputs at
+        its next computation. Published (and recorded) on ``~/dynamics_reset`` so that a
+        replay resets at the same place in the input stream."""
+        n = self._dynamics.reset()
+        t_ns = self._now_ns()
+        msg = Header(frame_id='reset_dynamics')
+        msg.stamp.sec = t_ns // 1_000_000_000
+        msg.stamp.nanosec = t_ns % 1_000_000_000
+        self._publish_raw(self._reset_pub, serialize_message(msg), t_ns)
+        response.success = True
+        response.message = (f'{n} wheels reset (dynamics={self._dynamics.mode}): each starts '
+                            'from the steady state of its inputs at its next computation')
+        self.get_logger().info(f'reset_dynamics: {response.message}')
+        return response
 
     # --- parameters -------------------------------------------------------------------------
 
@@ -337,6 +361,9 @@ class TyreNode(Node):
             self._use_sim_time(bool(values['use_sim_time']))
         if 'input_timeout' in changed:
             self._sync.input_timeout = float(values['input_timeout'])
+            self._dynamics.input_timeout = float(values['input_timeout'])
+        if 'dynamics' in changed:
+            self._dynamics.set_mode(str(values['dynamics']))
         if 'patch_decimation' in changed:
             self._patch_every = int(values['patch_decimation'])
         if 'frame_id_template' in changed:
@@ -391,6 +418,7 @@ class TyreNode(Node):
         for pub in [*self._patch_pub.values(), self._diag_pub]:
             recorder.add_topic(pub.topic_name, 'diagnostic_msgs/msg/DiagnosticArray',
                                OUTPUT_QOS)
+        recorder.add_topic(self._reset_pub.topic_name, 'std_msgs/msg/Header', OUTPUT_QOS)
 
     def close(self) -> None:
         """Publish the pending patches, then flush and close the recorder (if any)."""
