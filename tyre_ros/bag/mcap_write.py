@@ -141,8 +141,51 @@ class McapWriter:
 
     @property
     def position(self) -> int:
-        """Bytes handed to the sink so far."""
+        """Bytes handed to the sink so far (the end of the last record written whole)."""
         return self._position
+
+    @property
+    def closed_message_count(self) -> int:
+        """Messages in the chunks written to the sink."""
+        return self._message_count
+
+    @property
+    def closed_channel_counts(self) -> dict[int, int]:
+        """Messages per channel id in the chunks written to the sink."""
+        return dict(self._channel_counts)
+
+    @property
+    def closed_time_range(self) -> tuple[int, int] | None:
+        """(first, last) log time in the chunks written to the sink; None before any."""
+        return (self._start_time, self._end_time) if self._message_count else None
+
+    @property
+    def finished(self) -> bool:
+        """True once :meth:`finish` has written the Data End record."""
+        return self._finished
+
+    def summary_size(self) -> int:
+        """Bytes :meth:`finish` writes after the open chunk: Data End, summary, footer."""
+        records = (sum(map(len, self._schemas)) + sum(map(len, self._channels.values()))
+                   + sum(map(len, self._chunk_indexes))
+                   + sum(map(len, self._metadata_indexes)))
+        stats = _PREFIX.size + _STATS_FIXED.size + _U32.size + _U16_U64.size * len(
+            self._channel_counts)
+        offsets = 5 * (_PREFIX.size + _SUMMARY_OFFSET.size)
+        data_end = _PREFIX.size + _U32.size
+        return data_end + records + stats + offsets + _FOOTER_HEAD.size + _U32.size + len(MAGIC)
+
+    def discard_open_chunk(self) -> int:
+        """Drop the open chunk (after a failed write); returns how many messages it held.
+
+        Bytes of a chunk whose write failed part-way are past :attr:`position`: truncate the
+        file there, and :meth:`finish` then writes a summary of the chunks before it.
+        """
+        dropped = self._chunk_messages
+        self._chunk = bytearray()
+        self._chunk_messages = 0
+        self._message_indexes = {}
+        return dropped
 
     # -- writing ----------------------------------------------------------------------------
     def start(self, profile: str = '', library: str = LIBRARY) -> None:

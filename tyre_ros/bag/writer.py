@@ -21,10 +21,11 @@ import queue
 import re
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, Protocol
 
 from tyre_ros.bag.errors import BagError
 from tyre_ros.bag.mcap_write import COMPRESSION_NONE, COMPRESSION_ZSTD, McapWriter
@@ -167,6 +168,19 @@ COMPRESSIONS = {'none': COMPRESSION_NONE, 'zstd': COMPRESSION_ZSTD}
 _POLL_S = 0.05
 
 
+class Sink(Protocol):
+    """Where :class:`BagWriter` puts the file's bytes (``_DirectSink``; tests inject others).
+
+    ``truncate`` and ``linked`` are optional: without them a failed write cannot be cut
+    back and a removed file is not noticed.
+    """
+
+    def write(self, data: bytes | bytearray | memoryview, /) -> object: ...
+    def flush(self) -> object: ...
+    def fsync(self) -> None: ...
+    def close(self) -> None: ...
+
+
 class _DirectSink:
     """Unbuffered file sink: every record the MCAP writer emits reaches the OS at once."""
 
@@ -186,8 +200,61 @@ class _DirectSink:
     def fsync(self) -> None:
         os.fsync(self._fd)
 
+    def truncate(self, size: int) -> None:
+        """Cut the file back to ``size`` bytes (a write that failed part-way)."""
+        os.ftruncate(self._fd, size)
+        os.lseek(self._fd, size, os.SEEK_SET)
+
+    def linked(self) -> bool:
+        """False once the file has been removed from its directory (writes go nowhere)."""
+        return os.fstat(self._fd).st_nlink > 0
+
     def close(self) -> None:
         os.close(self._fd)
+
+
+class _Reserve:
+    """Disk space held back for the end of the recording.
+
+    A file next to the MCAP (``.<name>.reserve``) allocated with ``posix_fallocate`` to the
+    size that the summary, the footer and metadata.yaml will need, grown as chunks are
+    written. When the disk fills up, it is released first, so the recording can still be
+    finished as a valid MCAP up to the last complete chunk. Removed at close.
+    """
+
+    STEP = 64 * 1024
+
+    def __init__(self, path: Path, size: int) -> None:
+        self.path = path
+        self.size = 0
+        self._fd: int | None = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        try:
+            self.grow(size)
+        except OSError:
+            self.release()
+            raise
+
+    def grow(self, size: int) -> None:
+        """Hold at least ``size`` bytes; ``OSError`` (ENOSPC) when the disk cannot."""
+        if self._fd is None or size <= self.size:
+            return
+        size = -(-size // self.STEP) * self.STEP
+        os.posix_fallocate(self._fd, 0, size)
+        self.size = size
+
+    def release(self) -> None:
+        """Give the space back (idempotent, never raises)."""
+        fd, self._fd = self._fd, None
+        self.size = 0
+        if fd is not None:
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        try:
+            os.unlink(self.path)
+        except OSError:
+            pass
 
 
 @dataclass
@@ -203,10 +270,27 @@ class _Topic:
 
 _FLUSH = object()
 _STOP = object()
+#: bytes held back beyond the computed size of the summary and metadata.yaml
+RESERVE_MARGIN = 16 * 1024
+
+
+def failure_text(exc: BaseException) -> str:
+    """``[Errno 28] No space left on device`` / the message of a BagError, on one line."""
+    if isinstance(exc, OSError) and exc.strerror:
+        return f'[Errno {exc.errno}] {exc.strerror}'
+    return str(exc).replace('\n', ' ')
 
 
 class BagWriter:
     """Write a rosbag2 MCAP bag. Use as a context manager or call :meth:`close`.
+
+    A failing disk (full, EIO, the file or its directory removed) stops the recording, never
+    the caller: the writer thread cuts the file back to the last complete chunk and
+    finishes it there (summary and footer, in the space held back for them, so every MCAP
+    reader opens it), :attr:`error` says why, and :meth:`write` returns False from then on
+    and counts the message in :attr:`lost`. :meth:`close` still writes metadata.yaml when it
+    can and then raises ``BagError`` naming the failure. The recording does not resume when
+    space comes back.
 
     :param path: bag directory to create (must not exist or be empty)
     :param compression: ``'zstd'`` (chunk compression) or ``'none'``
@@ -215,13 +299,15 @@ class BagWriter:
     :param max_queue_bytes: messages waiting for the writer thread beyond this are dropped
     :param fsync: also fsync after each chunk (survives power loss, slower)
     :param custom_data: metadata.yaml custom_data
+    :param open_sink: opens the .mcap file (default: an unbuffered file); for fault injection
     """
 
     def __init__(self, path: str | os.PathLike[str], *, compression: str = 'zstd',
                  chunk_size: int = DEFAULT_CHUNK_SIZE,
                  flush_interval_s: float = DEFAULT_FLUSH_INTERVAL_S,
                  max_queue_bytes: int = DEFAULT_MAX_QUEUE_BYTES, fsync: bool = False,
-                 custom_data: dict[str, str] | None = None) -> None:
+                 custom_data: dict[str, str] | None = None,
+                 open_sink: Callable[[Path], Sink] | None = None) -> None:
         if compression not in COMPRESSIONS:
             raise BagError(f'compression must be one of {sorted(COMPRESSIONS)}, '
                            f'got {compression!r}', source=str(path))
@@ -229,22 +315,22 @@ class BagWriter:
             raise BagError('chunk_size, flush_interval_s and max_queue_bytes must be > 0',
                            source=str(path))
         self.path = Path(path)
-        if self.path.exists() and (not self.path.is_dir() or any(self.path.iterdir())):
-            raise BagError('bag directory already exists and is not empty',
-                           source=str(self.path))
+        self.file_path = self.path / f'{self.path.name}_0.mcap'
         try:
+            if self.path.exists() and (not self.path.is_dir() or any(self.path.iterdir())):
+                raise BagError('bag directory already exists and is not empty',
+                               source=str(self.path))
             self.path.mkdir(parents=True, exist_ok=True)
-            self.file_path = self.path / f'{self.path.name}_0.mcap'
-            self._sink = _DirectSink(self.file_path)
+            self._sink: Sink = (open_sink or _DirectSink)(self.file_path)
         except OSError as exc:
-            raise BagError(f'cannot create bag: {exc}', source=str(self.path)) from exc
+            raise BagError(f'cannot create bag: {failure_text(exc)}',
+                           source=str(self.path)) from None
         self.compression = compression
         self.custom_data = dict(custom_data or {})
         self._fsync = fsync
         self._flush_interval = flush_interval_s
         self._mcap = McapWriter(self._sink, chunk_size=chunk_size,
                                 compression=COMPRESSIONS[compression])
-        self._mcap.start(profile=MCAP_PROFILE, library=LIBRARY)
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, _Topic] = {}
         self._lock = threading.Lock()        # the MCAP writer (file I/O happens under it)
@@ -254,14 +340,42 @@ class BagWriter:
         self._max_queue_bytes = max_queue_bytes
         self.dropped = 0  #: messages dropped because the queue was full
         self.written = 0  #: messages handed to the MCAP writer
+        self._lost_queued = 0  # accepted, then not in the file (writer thread)
+        self._lost_refused = 0  # refused by write() after the failure (caller thread)
         self._start_ns: int | None = None
         self._end_ns: int | None = None
         self._error: BaseException | None = None
+        self._finish_error: BaseException | None = None
         self._closed = False
+        self._chunks_seen = 0
+        try:
+            self._mcap.start(profile=MCAP_PROFILE, library=LIBRARY)
+            self._reserve = _Reserve(self.path / f'.{self.file_path.name}.reserve',
+                                     self._reserve_needed())
+        except OSError as exc:
+            self._close_sink()
+            raise BagError(f'cannot create bag: {failure_text(exc)}',
+                           source=str(self.path)) from None
         self._thread = threading.Thread(target=self._run, name='tyre_ros-bag-writer', daemon=True)
         self._thread.start()
 
     # -- public API -------------------------------------------------------------------------
+    @property
+    def error(self) -> str | None:
+        """Why the recording stopped (one line), or None while it is fine."""
+        exc = self._error
+        return None if exc is None else failure_text(exc)
+
+    @property
+    def lost(self) -> int:
+        """Messages given to :meth:`write` that are not in the file because it failed."""
+        return self._lost_queued + self._lost_refused
+
+    @property
+    def complete(self) -> bool:
+        """After a failure: whether the file was finished (summary, footer) all the same."""
+        return self._mcap.finished and self._finish_error is None
+
     def add_topic(self, name: str, msg_type: str, qos: QosProfile | list[QosProfile] | None = None
                   ) -> None:
         """Declare a topic; its schema comes from the installed package of ``msg_type``."""
@@ -275,23 +389,32 @@ class BagWriter:
         profiles = [RECORDED_DEFAULT_QOS] if qos is None else (
             [qos] if isinstance(qos, QosProfile) else list(qos))
         with self._lock:
-            schema_id = self._schemas.get(definition.msg_type)
-            if schema_id is None:
-                schema_id = self._mcap.register_schema(
-                    definition.msg_type, definition.encoding, definition.text.encode())
-                self._schemas[definition.msg_type] = schema_id
-            channel_id = self._mcap.register_channel(
-                name, SERIALIZATION_FORMAT, schema_id,
-                {'offered_qos_profiles': qos_yaml_text(profiles),
-                 'topic_type_hash': definition.type_hash})
+            if self._error is not None:  # failed: nothing is written any more
+                return
+            try:
+                schema_id = self._schemas.get(definition.msg_type)
+                if schema_id is None:
+                    schema_id = self._mcap.register_schema(
+                        definition.msg_type, definition.encoding, definition.text.encode())
+                    self._schemas[definition.msg_type] = schema_id
+                channel_id = self._mcap.register_channel(
+                    name, SERIALIZATION_FORMAT, schema_id,
+                    {'offered_qos_profiles': qos_yaml_text(profiles),
+                     'topic_type_hash': definition.type_hash})
+            except OSError as exc:
+                self._fail(exc)
+                return
             self._topics[name] = _Topic(name, definition.msg_type, profiles,
                                         definition.type_hash, channel_id)
 
     def write(self, topic: str, cdr_bytes: bytes, log_time_ns: int,
               publish_time_ns: int | None = None) -> bool:
-        """Enqueue one serialized message; False if it was dropped (queue full). Never blocks."""
+        """Enqueue one serialized message; False if it was dropped (queue full, counted in
+        :attr:`dropped`) or the recording has failed (counted in :attr:`lost`). Never blocks
+        and never raises for a disk error."""
         if self._error is not None:
-            raise BagError(f'writer thread failed: {self._error}', source=str(self.file_path))
+            self._lost_refused += 1
+            return False
         self._check_open()
         if topic not in self._topics:
             raise BagError(f'unknown topic {topic!r}: call add_topic first',
@@ -315,45 +438,67 @@ class BagWriter:
             raise BagError(f'flush did not finish within {timeout_s} s',
                            source=str(self.file_path))
         if self._error is not None:
-            raise BagError(f'writer thread failed: {self._error}', source=str(self.file_path))
+            raise BagError(f'recording failed: {self.error}', source=str(self.file_path))
 
     def close(self) -> None:
-        """Drain the queue, write the summary, the rosbag2 record and metadata.yaml."""
+        """Drain the queue, write the summary, the rosbag2 record and metadata.yaml.
+
+        After a failure the file has already been finished at its last complete chunk;
+        metadata.yaml is still written when possible, then ``BagError`` names the failure.
+        """
         if self._closed:
             return
         self._closed = True
         self._queue.put((_STOP, None))
         self._thread.join()
+        with self._lock:
+            if self._error is None:
+                try:
+                    self._mcap.flush()
+                except OSError as exc:
+                    self._fail(exc)
+                else:
+                    self._finish_file()
+        self._close_sink()
+        self._reserve.release()
+        meta_error = None
         try:
-            meta = self.metadata()
-            self._mcap.flush()
-            self._mcap.add_metadata('rosbag2', {'serialized_metadata': dump_metadata_body(meta),
-                                                'ROS_DISTRO': ROS_DISTRO})
-            self._mcap.finish()
-            if self._fsync:
-                self._sink.fsync()
-            self._sink.close()
-            write_metadata(self.path, meta)
+            write_metadata(self.path, self.metadata())
         except OSError as exc:
-            raise BagError(f'cannot finish bag: {exc}', source=str(self.file_path)) from exc
+            meta_error = exc
         if self._error is not None:
-            raise BagError(f'writer thread failed: {self._error}', source=str(self.file_path))
+            meta = ('' if meta_error is None
+                    else f'; metadata.yaml not written ({failure_text(meta_error)})')
+            raise BagError(f'recording failed: {self.error}; {self._kept_text()}{meta}',
+                           source=str(self.file_path))
+        if meta_error is not None:
+            raise BagError(f'cannot write metadata.yaml: {failure_text(meta_error)}',
+                           source=str(self.path))
 
     def metadata(self) -> BagMetadata:
-        """The metadata as it stands (what close() writes)."""
-        start = self._start_ns or 0
-        duration = (self._end_ns - start) if self._end_ns is not None else 0
+        """The metadata as it stands (what close() writes; after a failure, what the file
+        holds)."""
+        if self._error is not None:
+            counts = self._mcap.closed_channel_counts
+            for t in self._topics.values():
+                t.count = counts.get(t.channel_id, 0)
+            span = self._mcap.closed_time_range
+            start, end = span if span is not None else (0, None)
+            message_count = self._mcap.closed_message_count
+        else:
+            start, end, message_count = self._start_ns or 0, self._end_ns, self.written
+        duration = (end - start) if end is not None else 0
         name = self.file_path.name
         topics = [TopicRecord(t.name, t.msg_type, t.count, SERIALIZATION_FORMAT, t.qos,
                               t.type_hash) for t in self._topics.values()]
         return BagMetadata(
             version=METADATA_VERSION, storage_identifier=STORAGE_IDENTIFIER,
-            starting_time_ns=start, duration_ns=duration, message_count=self.written,
+            starting_time_ns=start, duration_ns=duration, message_count=message_count,
             topics=topics, relative_file_paths=[name],
             compression_format='', compression_mode='', ros_distro=ROS_DISTRO,
             custom_data=self.custom_data,
             files=[{'path': name, 'starting_time': {'nanoseconds_since_epoch': start},
-                    'duration': {'nanoseconds': duration}, 'message_count': self.written}])
+                    'duration': {'nanoseconds': duration}, 'message_count': message_count}])
 
     def __enter__(self) -> BagWriter:
         return self
@@ -361,6 +506,70 @@ class BagWriter:
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
         self.close()
+
+    # -- failure handling -------------------------------------------------------------------
+    def _kept_text(self) -> str:
+        state = ('finished' if self.complete
+                 else 'not finished (no summary: readers that need one will not open it)')
+        return (f'the file holds {self._mcap.closed_message_count} messages up to its last '
+                f'complete chunk ({state}), {self.lost} were lost')
+
+    def _reserve_needed(self) -> int:
+        meta = len(dump_metadata_body(self.metadata()))
+        # the rosbag2 Metadata record and its index, then metadata.yaml on the same disk
+        return self._mcap.summary_size() + 2 * meta + RESERVE_MARGIN
+
+    def _after_chunks(self) -> None:
+        """After chunks were written: notice a removed file, hold back summary space."""
+        linked = getattr(self._sink, 'linked', None)
+        if linked is not None and not linked():
+            raise BagError('the recording file was removed (its directory deleted?); what '
+                           'was written since is gone', source=str(self.file_path))
+        self._reserve.grow(self._reserve_needed())
+
+    def _truncate(self, size: int) -> None:
+        truncate = getattr(self._sink, 'truncate', None)
+        if truncate is not None:
+            try:
+                truncate(size)
+            except OSError:
+                pass
+
+    def _fail(self, exc: BaseException) -> None:
+        """Stop recording (call with ``_lock`` held): cut the file back to the last complete
+        chunk and finish it there."""
+        if self._error is not None:
+            return
+        self._error = exc
+        self._lost_queued += self._mcap.discard_open_chunk()
+        self._truncate(self._mcap.position)
+        if not self._mcap.finished:
+            self._finish_file()
+
+    def _finish_file(self) -> None:
+        """The rosbag2 record, Data End, summary and footer, in the space held back for them
+        (released first); on a disk error the file is cut back to where it was."""
+        self._reserve.release()
+        end = self._mcap.position
+        try:
+            self._mcap.add_metadata('rosbag2', {
+                'serialized_metadata': dump_metadata_body(self.metadata()),
+                'ROS_DISTRO': ROS_DISTRO})
+            self._mcap.finish()
+            if self._fsync:
+                self._sink.fsync()
+        except OSError as exc:
+            self._finish_error = exc
+            self._truncate(end)
+            if self._error is None:
+                self._error = exc
+
+    def _close_sink(self) -> None:
+        try:
+            self._sink.close()
+        except OSError as exc:
+            if self._error is None:
+                self._error = exc
 
     # -- writer thread ----------------------------------------------------------------------
     def _check_open(self) -> None:
@@ -375,40 +584,59 @@ class BagWriter:
                 item = self._queue.get(timeout=_POLL_S)
             except queue.Empty:
                 item = None
-            try:
-                if item is not None and item[0] is _STOP:
-                    return
-                if item is not None and item[0] is _FLUSH:
-                    with self._lock:
-                        self._mcap.flush()
-                    pending = 0
-                    last_flush = time.monotonic()
-                    item[1].set()
-                    continue
+            if item is not None and item[0] is _STOP:
+                return
+            if item is not None and item[0] is _FLUSH:
+                if self._error is None:
+                    self._guarded(self._flush_chunk)
+                pending = 0
+                last_flush = time.monotonic()
+                item[1].set()
+                continue
+            if self._error is not None:  # failed: drain and count
                 if item is not None:
-                    self._write_one(*item)
-                    pending += 1
-                if pending and time.monotonic() - last_flush >= self._flush_interval:
-                    with self._lock:
-                        self._mcap.flush()
-                        if self._fsync:
-                            self._sink.fsync()
-                    pending = 0
-                    last_flush = time.monotonic()
-            except Exception as exc:  # noqa: BLE001 - reported to the caller by write/close
-                self._error = exc
-                if item is not None and item[0] is _FLUSH:
-                    item[1].set()
+                    self._discard(item[1])
+                continue
+            if item is not None:
+                self._guarded(self._write_one, *item)
+                pending += 1
+            if pending and time.monotonic() - last_flush >= self._flush_interval:
+                self._guarded(self._flush_chunk)
+                pending = 0
+                last_flush = time.monotonic()
+
+    def _guarded(self, func: Callable[..., None], *args: Any) -> None:
+        """Run a writing step; a failure stops the recording (never the thread)."""
+        with self._lock:
+            try:
+                func(*args)
+            except Exception as exc:  # noqa: BLE001 - reported through error/close
+                self._fail(exc)
+
+    def _flush_chunk(self) -> None:
+        self._mcap.flush()
+        if self._fsync:
+            self._sink.fsync()
+        self._chunks_seen = self._mcap.chunk_count
+        self._after_chunks()
+
+    def _discard(self, data: bytes) -> None:
+        with self._bytes_lock:
+            self._queued_bytes -= len(data)
+        self._lost_queued += 1
 
     def _write_one(self, topic: str, data: bytes, log_time: int, publish_time: int) -> None:
         info = self._topics[topic]
         with self._bytes_lock:
             self._queued_bytes -= len(data)
-        with self._lock:
-            self._mcap.add_message(info.channel_id, log_time, data, publish_time,
-                                   sequence=info.sequence)
+        # a disk error raised here leaves the message in the open chunk: _fail counts it lost
+        self._mcap.add_message(info.channel_id, log_time, data, publish_time,
+                               sequence=info.sequence)
         info.sequence += 1
         info.count += 1
         self.written += 1
         self._start_ns = log_time if self._start_ns is None else min(self._start_ns, log_time)
         self._end_ns = log_time if self._end_ns is None else max(self._end_ns, log_time)
+        if self._mcap.chunk_count != self._chunks_seen:  # add_message closed a full chunk
+            self._chunks_seen = self._mcap.chunk_count
+            self._after_chunks()
