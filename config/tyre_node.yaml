@@ -32,3 +32,5 @@
       mu_speed_decay: 0.01       # s/m
       mu_load_gradient: -1.5e-5  # 1/N
       mu_reference_load: 4000.0  # N
+      carcass_stiffness_x: 4.0e5  # N/m (tyre dynamics only)
+      carcass_stiffness_y: 1.0e5  # N/m (tyre dynamics only)

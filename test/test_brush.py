@@ -288,7 +288,8 @@ def test_schema_and_dataclass_agree() -> None:
     names = [spec.name for spec in BRUSH_SCHEMA]
     assert names == ['unloaded_radius', 'vertical_stiffness', 'cpx', 'cpy0',
                      'cpy_load_gradient', 'cpy_reference_load', 'mu_x0', 'mu_y0',
-                     'mu_speed_decay', 'mu_load_gradient', 'mu_reference_load']
+                     'mu_speed_decay', 'mu_load_gradient', 'mu_reference_load',
+                     'carcass_stiffness_x', 'carcass_stiffness_y']
     defaults = BrushParams()
     for spec in BRUSH_SCHEMA:
         assert getattr(defaults, spec.name) == spec.default

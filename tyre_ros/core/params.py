@@ -112,6 +112,14 @@ class BrushParams:
         'K: change of friction with load, delta_mu = K (Fz - Fz0).')
     mu_reference_load: float = _p(
         4000.0, 'N', 0.0, 1.0e6, 'Fz0: load at which the friction coefficients are mu_x0, mu_y0.')
+    carcass_stiffness_x: float = _p(
+        4.0e5, 'N/m', 0.0, 1.0e9,
+        'Cx: longitudinal carcass stiffness; relaxation length sigma_x = (dFx/dkappa)/Cx, at '
+        'least a (dynamics only).', min_inclusive=False)
+    carcass_stiffness_y: float = _p(
+        1.0e5, 'N/m', 0.0, 1.0e9,
+        'Cy: lateral carcass stiffness; relaxation length sigma_y = (-dFy/dtan(alpha))/Cy, at '
+        'least a (dynamics only).', min_inclusive=False)
 
     def __post_init__(self) -> None:
         for spec in BRUSH_SCHEMA:
