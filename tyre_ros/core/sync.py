@@ -23,6 +23,10 @@ is stale; no sample is produced from it (``withheld_stale`` counts such decision
 received one it uses 0 rad; from the first camber message on it is an input like the others
 (it must be fresh and, for ``all_inputs``, refreshed).
 
+Per input, ``set_timeout(name, seconds)`` overrides ``input_timeout``; ``0`` means never
+stale, for a value published once or latched (a constant load, a fixed camber): such an
+input must have been received once, and ``all_inputs`` does not wait for it to be refreshed.
+
 Refreshing is tracked with a sequence number per event, not with times, so two events with
 the same ``t_ns`` (coarse clocks, replays) are still ordered.
 """
@@ -109,6 +113,8 @@ class InputSync:
         self.wheels: dict[str, WheelInputs] = {w: WheelInputs(w) for w in names}
         self._seq = 0
         self._timeout_ns = 0
+        #: per-input overrides of the timeout [ns]; 0 = never stale (see ``set_timeout``)
+        self._own_timeout_ns: dict[str, int] = {}
         self.input_timeout = input_timeout
 
     @property
@@ -121,6 +127,21 @@ class InputSync:
         if not seconds > 0.0:
             raise ValueError(f'input_timeout {seconds!r} s must be > 0')
         self._timeout_ns = int(round(seconds * 1e9))
+
+    def set_timeout(self, name: str, seconds: float | None) -> None:
+        """The timeout of input ``name`` [s], for every wheel: ``None`` = ``input_timeout``,
+        ``0`` = never stale and not waited for by ``all_inputs`` once received."""
+        if name not in ALL_INPUTS:
+            raise ValueError(f'unknown input {name!r}; known: {", ".join(ALL_INPUTS)}')
+        if seconds is None:
+            self._own_timeout_ns.pop(name, None)
+            return
+        if not seconds >= 0.0:
+            raise ValueError(f'{name} timeout {seconds!r} s must be >= 0 (0 = never stale)')
+        self._own_timeout_ns[name] = int(round(seconds * 1e9))
+
+    def _timeout_of(self, name: str) -> int:
+        return self._own_timeout_ns.get(name, self._timeout_ns)
 
     def feed(self, wheel: str, name: str, value: float, t_ns: int) -> Sample | None:
         """Record one input event; return the sample to compute now, if any."""
@@ -145,7 +166,7 @@ class InputSync:
         if policy == 'all_inputs':
             last = w.last_output_seq
             for n in w.needed:
-                if seq[n] <= last:
+                if seq[n] <= last and (seq[n] == _NEVER or self._own_timeout_ns.get(n) != 0):
                     return None
         else:
             for n in w.needed:
@@ -174,7 +195,8 @@ class InputSync:
         missing = tuple(n for n in w.needed if w.seq[n] == _NEVER)
         age = {n: (t_ns - w.t_ns[n]) * 1e-9 for n in w.needed if w.seq[n] != _NEVER}
         stale = tuple(n for n in w.needed
-                      if w.seq[n] != _NEVER and t_ns - w.t_ns[n] > self._timeout_ns)
+                      if w.seq[n] != _NEVER and self._timeout_of(n)
+                      and t_ns - w.t_ns[n] > self._timeout_of(n))
         return Freshness(missing=missing, stale=stale, age=age)
 
     def set_constant(self, wheel: str, name: str, value: float) -> None:
@@ -188,8 +210,14 @@ class InputSync:
             w.needed.remove(name)
 
     def _all_fresh(self, w: WheelInputs, t_ns: int) -> bool:
-        oldest = t_ns - self._timeout_ns
         times = w.t_ns
+        if self._own_timeout_ns:
+            for n in w.needed:
+                timeout = self._timeout_of(n)
+                if timeout and times[n] < t_ns - timeout:
+                    return False
+            return True
+        oldest = t_ns - self._timeout_ns
         for n in w.needed:
             if times[n] < oldest:
                 return False

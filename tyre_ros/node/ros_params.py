@@ -36,6 +36,10 @@ from tyre_ros.core.sync import POLICIES
 BRUSH_PREFIX: Final[str] = 'brush.'
 EXECUTORS: Final[tuple[str, ...]] = ('events', 'single_threaded')
 RELIABILITIES: Final[tuple[str, ...]] = ('best_effort', 'reliable')
+INPUT_MODES: Final[tuple[str, ...]] = ('wheel_topics', 'vehicle')
+#: inputs with a ``timeout.<name>`` setting (wheel topics, then the vehicle inputs)
+TIMEOUT_INPUT_NAMES: Final[tuple[str, ...]] = (
+    'speed', 'slip', 'alpha', 'fz', 'camber', 'odom', 'joint_states', 'imu')
 
 
 @dataclass(frozen=True)
@@ -98,6 +102,24 @@ SETTINGS: Final[tuple[Setting, ...]] = (
             'Executor used by the tyre_node executable: events (rclpy.experimental.'
             'EventsExecutor, falls back to single_threaded when unavailable) | '
             'single_threaded. Read-only.', read_only=True, choices=EXECUTORS),
+    # --- inputs: the vehicle front end and per-input options (vehicle_inputs.py,
+    # input_options.py)
+    Setting('inputs', 'wheel_topics',
+            'Input mode: wheel_topics (<wheel>/{speed,slip,alpha,fz,camber} Float64 topics) | '
+            'vehicle (odom, joint_states, imu and the vehicle.* description; the wheels are '
+            'vehicle.wheels). Read-only.', read_only=True, choices=INPUT_MODES),
+    Setting('publish_tf', True,
+            'inputs: vehicle: publish each wheel contact frame on /tf (child of '
+            'vehicle.base_frame, turned by the steer angle) when tf2_msgs is installed. '
+            'Read-only.', read_only=True),
+    Setting('qos.transient_local', '',
+            'Comma-separated inputs subscribed transient-local, to receive a latched value '
+            '(e.g. imu, or fz,camber). Read-only.', read_only=True),
+    *(Setting(f'timeout.{name}', -1.0,
+              f'Timeout of the {name} input [s]: -1 = input_timeout, 0 = never stale (a '
+              'value published once or latched; all_inputs does not wait for it to be '
+              'refreshed). Can change live.', float_range=(-1.0, 3600.0))
+      for name in TIMEOUT_INPUT_NAMES),
 )
 BRUSH_SCHEMA_BY_ROS_NAME: Final[dict[str, ParamSpec]] = {
     BRUSH_PREFIX + spec.name: spec for spec in BRUSH_SCHEMA}
@@ -178,6 +200,12 @@ def check_setting(name: str, value: Any) -> Any:
     setting = SETTINGS_BY_NAME.get(name)
     if setting is None:
         return value
+    if name.startswith('timeout.'):
+        number = as_number(name, value)
+        if not (number == -1.0 or 0.0 <= number <= 3600.0):
+            raise TyreModelError(f'value {number:g} is neither -1 (use input_timeout) nor in '
+                                 '[0, 3600] (0 = never stale)', key=name)
+        return number
     if setting.choices and value not in setting.choices:
         raise TyreModelError(f'value {value!r} is not one of {", ".join(setting.choices)}',
                              key=name)

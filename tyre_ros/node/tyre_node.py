@@ -20,7 +20,7 @@ import time
 from collections.abc import Callable, Mapping
 from typing import Any, Final, Protocol
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.event_handler import QoSRequestedIncompatibleQoSInfo, SubscriptionEventCallbacks
@@ -35,14 +35,17 @@ from std_srvs.srv import Trigger
 from tyre_ros.core.conventions import wrench_fz
 from tyre_ros.core.dynamics_state import WheelDynamics
 from tyre_ros.core.errors import TyreModelError
-from tyre_ros.core.models import TyreModel
+from tyre_ros.core.models import ModelResult, TyreModel
 from tyre_ros.core.sync import ALL_INPUTS, InputSync, Sample
 from tyre_ros.node import ros_params
-from tyre_ros.node.diagnostics import WheelCounters, wheel_status
+from tyre_ros.node.diagnostics import ReportClock, WheelCounters, wheel_status
 from tyre_ros.node.messages import PatchEncoder, WrenchStampedEncoder, float64_value
+from tyre_ros.node.input_options import apply_timeouts, input_qos
 
 NODE_NAME: Final[str] = 'tyre_node'
 DIAGNOSTICS_PERIOD: Final[float] = 1.0  #: s
+#: after start-up, how long discovery may take before the node looks for a namesake
+DUPLICATE_CHECK_DELAY: Final[float] = 1.5  #: s
 #: Output QoS: reliable publishers serve reliable and best-effort subscribers alike.
 OUTPUT_QOS: Final[QoSProfile] = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                                            history=HistoryPolicy.KEEP_LAST)
@@ -56,7 +59,8 @@ class Recorder(Protocol):
     def on_output(self, topic: str, raw: bytes, t_ns: int) -> None: ...
     def on_parameters(self, node: str, values: dict[str, Any], *, new: bool,
                       t_ns: int) -> None: ...
-    def close(self) -> None: ...
+    def status(self, name: str) -> DiagnosticStatus: ...
+    def close(self) -> str | None: ...
 
 
 class TyreNode(Node):
@@ -75,8 +79,15 @@ class TyreNode(Node):
             values, changed=('magic_formula.tir_file',))
         self._builder.commit()
 
-        self._wheels: list[str] = [str(w) for w in values['wheels']]
+        #: ``inputs: vehicle``: odometry/joint states/IMU front end (vehicle_inputs.py)
+        self._vehicle: Any = None
+        if values['inputs'] == 'vehicle':
+            from tyre_ros.node.vehicle_inputs import VehicleFrontEnd
+            self._vehicle = VehicleFrontEnd(self, values)
+        self._wheels: list[str] = ([str(w) for w in values['wheels']] if self._vehicle is None
+                                   else list(self._vehicle.wheels))
         self._sync = InputSync(self._wheels, values['publish_on'], values['input_timeout'])
+        apply_timeouts(values, self._sync, None)  # the per-input timeout.* settings
         self._dynamics = WheelDynamics(self._wheels, str(values['dynamics']),
                                        float(values['input_timeout']))
         self._patch_every: int = int(values['patch_decimation'])
@@ -114,8 +125,10 @@ class TyreNode(Node):
             self._wrench_enc[wheel] = WrenchStampedEncoder(frame)
             self._patch_enc[wheel] = PatchEncoder(
                 f'{self.get_name()}: {wheel} patch', wheel, frame)
-            for name in ALL_INPUTS:
-                self._subscribe(wheel, name, qos)
+            for name in ALL_INPUTS if self._vehicle is None else ():
+                self._subscribe(wheel, name, input_qos(qos, name, values))
+        if self._vehicle is not None:
+            self._vehicle.start(qos, OUTPUT_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', OUTPUT_QOS)
         #: one message per ~/reset_dynamics call (stamp = when), recorded for the replay
         self._reset_pub = self.create_publisher(Header, '~/dynamics_reset', OUTPUT_QOS)
@@ -129,7 +142,12 @@ class TyreNode(Node):
             self._recorder.on_parameters(self.get_fully_qualified_name(), dict(values),
                                          new=True, t_ns=self._now_ns())
         self._diag_msg = DiagnosticArray()
-        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
+        #: the report schedule; the timer runs 4x faster and reports when one is due, and
+        #: ``_on_input`` reports when due too (a flood delays timers: see ReportClock)
+        self._report = ReportClock(DIAGNOSTICS_PERIOD)
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD / 4, self._publish_diagnostics)
+        self._duplicate_timer: Any = self.create_timer(DUPLICATE_CHECK_DELAY,
+                                                       self._check_duplicate_name)
         self._tick_timer = None
         if values['publish_on'] == 'timer':
             self._tick_timer = self.create_timer(1.0 / float(values['rate_hz']), self._on_tick)
@@ -183,8 +201,13 @@ class TyreNode(Node):
         sample = self._sync.feed(wheel, name, value, t_ns)
         if sample is not None:
             self._compute((sample,))
+        if time.monotonic_ns() >= self._report.due_ns:  # timers starve under a flood
+            self._publish_diagnostics()
 
     def _on_tick(self) -> None:
+        if self._vehicle is not None:
+            self._vehicle.on_tick()
+            return
         samples = self._sync.tick(self._now_ns())
         if samples:
             self._compute(samples)
@@ -200,7 +223,11 @@ class TyreNode(Node):
 
     # --- computation and outputs ------------------------------------------------------------
 
-    def _compute(self, samples: tuple[Sample, ...] | list[Sample]) -> None:
+    def _compute(self, samples: tuple[Sample, ...] | list[Sample],
+                 state_columns: Mapping[str, Any] | None = None) -> ModelResult | None:
+        """Evaluate, publish the valid wrenches, decide the patches; the result (None if the
+        model failed). ``state_columns`` (vehicle mode: the derived wheel states, one value
+        per sample) go into the patches in front of the model's columns."""
         model = self._model  # one read: a live swap takes effect at the next computation
         try:
             # steady: model.evaluate; relaxation: step_transient from each wheel's state
@@ -213,7 +240,7 @@ class TyreNode(Node):
                 c.last_reason = f'model error: {exc}'
             self.get_logger().error(f'model evaluation failed: {exc}',
                                     throttle_duration_sec=5.0)
-            return
+            return None
         status = result.status.tolist()
         fx, fy, mz = result.fx.tolist(), result.fy.tolist(), result.mz.tolist()
         mx, my = result.mx.tolist(), result.my.tolist()
@@ -239,9 +266,12 @@ class TyreNode(Node):
                 if n % patch_every == 0:
                     if patch_columns is None:
                         patch_columns = result.patch_columns()
+                        if state_columns:
+                            patch_columns = {**state_columns, **patch_columns}
                     pending.append((wheel, s.t_ns, patch_columns, i, model.kind))
         if pending and not task_posted:
             self._post_flush()
+        return result
 
     def _post_flush(self) -> None:
         """Publish the pending patches after the events already queued.
@@ -284,20 +314,50 @@ class TyreNode(Node):
             recorder.on_output(self._topic_names[publisher], raw, t_ns)
 
     def _publish_diagnostics(self) -> None:
+        """One ``/diagnostics`` array, when a report is due (see ``ReportClock``)."""
+        period_s = self._report.take()
+        if period_s is None:
+            return
         t_ns = self._now_ns()
         model = self._model_text()
         statuses = []
-        for wheel in self._wheels:
+        if self._vehicle is not None:
+            statuses = self._vehicle.statuses(t_ns, self._counters, model, DIAGNOSTICS_PERIOD)
+        for wheel in self._wheels if self._vehicle is None else ():
             w = self._sync.wheels[wheel]
             statuses.append(wheel_status(
                 f'{self.get_name()}: {wheel}', wheel, self._counters[wheel],
-                self._sync.freshness(wheel, t_ns), w.received, DIAGNOSTICS_PERIOD, model,
+                self._sync.freshness(wheel, t_ns), w.received, period_s, model,
                 w.withheld_stale, extra=self._dynamics.summary(wheel)))
+        if self._recorder is not None:
+            statuses.append(self._recorder.status(f'{self.get_name()}: recording'))
         msg = self._diag_msg
         msg.header.stamp.sec = t_ns // 1_000_000_000
         msg.header.stamp.nanosec = t_ns % 1_000_000_000
         msg.status = statuses
         self._publish_raw(self._diag_pub, serialize_message(msg), t_ns)
+
+    def _check_duplicate_name(self) -> None:
+        """Once, ``DUPLICATE_CHECK_DELAY`` after start-up (discovery has had time): warn if
+        another node in the graph has this node's fully qualified name. Both would answer
+        every input, and parameter services and /diagnostics could not tell them apart."""
+        timer, self._duplicate_timer = self._duplicate_timer, None
+        if timer is None:
+            return
+        timer.cancel()
+        self.destroy_timer(timer)
+        me = (self.get_name(), self.get_namespace())
+        try:
+            same = sum(1 for n in self.get_node_names_and_namespaces() if tuple(n) == me)
+        except Exception as exc:  # a graph query failing must not stop the node
+            self.get_logger().debug(f'node graph not checked: {exc}')
+            return
+        if same > 1:
+            self.get_logger().warning(
+                f'{same} nodes are named {self.get_fully_qualified_name()}: another node '
+                'with this name is running; both answer every input, and parameter calls '
+                'and /diagnostics cannot tell them apart. Give each a namespace or a name '
+                '(-r __ns:=/car1 or -r __node:=tyre_node_1).')
 
     def _on_reset_dynamics(self, request: Trigger.Request,
                            response: Trigger.Response) -> Trigger.Response:
@@ -364,6 +424,8 @@ class TyreNode(Node):
             self._dynamics.input_timeout = float(values['input_timeout'])
         if 'dynamics' in changed:
             self._dynamics.set_mode(str(values['dynamics']))
+        if any(n == 'input_timeout' or n.startswith('timeout.') for n in changed):
+            apply_timeouts(values, self._sync, self._vehicle)
         if 'patch_decimation' in changed:
             self._patch_every = int(values['patch_decimation'])
         if 'frame_id_template' in changed:
@@ -419,6 +481,8 @@ class TyreNode(Node):
             recorder.add_topic(pub.topic_name, 'diagnostic_msgs/msg/DiagnosticArray',
                                OUTPUT_QOS)
         recorder.add_topic(self._reset_pub.topic_name, 'std_msgs/msg/Header', OUTPUT_QOS)
+        if self._vehicle is not None:
+            self._vehicle.register_recording(recorder)
 
     def close(self) -> None:
         """Publish the pending patches, then flush and close the recorder (if any)."""
@@ -430,14 +494,16 @@ class TyreNode(Node):
                                       f'shutdown: {exc}')
         recorder, self._recorder = self._recorder, None
         if recorder is not None:
-            recorder.close()
+            failure = recorder.close()
+            if failure:
+                self.get_logger().error(f'record.path: {failure}')
 
 
 def open_recorder(path: str, node: Node, fsync: bool = False) -> Recorder | None:
     """The recorder for ``record.path``; ``None`` (with a warning) when recording is missing."""
     try:
         from tyre_ros.node.recorder import BagRecorder
-        return BagRecorder(path, fsync=fsync)
+        return BagRecorder(path, fsync=fsync, log_error=node.get_logger().error)
     except ImportError as exc:
         node.get_logger().warning(
             f'record.path={path!r} ignored: tyre_ros.bag.writer is not available ({exc})')
