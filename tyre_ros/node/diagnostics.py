@@ -6,11 +6,15 @@ Levels, per wheel and diagnostics period:
 * ``ERROR`` -- every computation of the period had invalid inputs (no wrench published).
 * ``WARN``  -- some computations of the period had invalid inputs.
 * ``OK``    -- otherwise.
+
+Rates are counts over the real time since the previous report (``ReportClock``), not over
+the nominal period: a report that comes late does not inflate them.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -22,6 +26,39 @@ OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
 ERROR = DiagnosticStatus.ERROR
 STALE = DiagnosticStatus.STALE
+
+
+class ReportClock:
+    """When the next ``/diagnostics`` report is due, on the monotonic clock.
+
+    The node asks ``due_ns`` from two places: its diagnostics timer (which alone serves an
+    idle node) and its input path, one comparison per input. The EventsExecutor runs
+    timers through the same FIFO queue as the subscriptions, and a timer needs two trips
+    through it (its wake-up, then its dispatch), so under an input flood a timer waits
+    behind the whole backlog; the input path keeps the 1 Hz there. ``take`` starts a new
+    period and returns the real length of the one that ends.
+    """
+
+    #: a timer that fires this little ahead of the due time still reports
+    TOLERANCE_NS = 50_000_000
+
+    def __init__(self, period_s: float,
+                 now_ns: Callable[[], int] = time.monotonic_ns) -> None:
+        self.period_ns = round(period_s * 1e9)
+        self._now_ns = now_ns
+        self.last_ns = now_ns()
+        self.due_ns = self.last_ns + self.period_ns
+
+    def take(self, now_ns: int | None = None) -> float | None:
+        """Seconds since the previous report if a report is due now (the new period starts
+        now), else None."""
+        now = self._now_ns() if now_ns is None else now_ns
+        if now < self.due_ns - self.TOLERANCE_NS:
+            return None
+        elapsed = (now - self.last_ns) / 1e9
+        self.last_ns = now
+        self.due_ns = now + self.period_ns
+        return elapsed
 
 
 @dataclass
@@ -58,6 +95,7 @@ def wheel_status(name: str, hardware_id: str, counters: WheelCounters, freshness
     c = counters
     computed = c.computed - c._prev_computed
     invalid = c.invalid_total - c._prev_invalid
+    period_s = max(period_s, 1e-9)  # the real time since the previous report
     rates = {n: (received[n] - c._prev_received[n]) / period_s for n in ALL_INPUTS}
     c._prev_received = dict(received)
     c._prev_computed = c.computed
