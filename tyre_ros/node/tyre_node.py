@@ -322,7 +322,7 @@ class TyreNode(Node):
         model = self._model_text()
         statuses = []
         if self._vehicle is not None:
-            statuses = self._vehicle.statuses(t_ns, self._counters, model, DIAGNOSTICS_PERIOD)
+            statuses = self._vehicle.statuses(t_ns, self._counters, model, period_s)
         for wheel in self._wheels if self._vehicle is None else ():
             w = self._sync.wheels[wheel]
             statuses.append(wheel_status(
