@@ -6,8 +6,10 @@ airborne one, and a live, atomic change of two brush parameters through the para
 service in the middle; SIGINT closes the bag. The recording is then checked with
 ``tyre_ros.bag``, ``mcap_ros2`` and ``rosbags``, and replayed offline (``run_replay`` and
 ``tyre-ros replay --compare``): the replay must reproduce the recorded wrenches bit for bit,
-and an override must make the comparison fail. Also: a live switch to the Magic Formula, and
-a recording cut short by SIGKILL.
+and an override must make the comparison fail. Also: a live switch to the Magic Formula, a
+recording cut short by SIGKILL, and the tyre dynamics (a live switch to ``dynamics:
+relaxation`` and a ``~/reset_dynamics`` call replayed bit for bit; ``--dynamics relaxation``
+on a steady recording against the closed form).
 """
 
 from __future__ import annotations
@@ -433,3 +435,134 @@ def test_sigkill_recording_still_replays(tmp_path: Path) -> None:
     assert out.returncode == 0, out.stderr
     assert 'Traceback' not in out.stderr
     assert 'tyre-ros replay: warning:' in out.stderr and 'wheel samples' in out.stderr
+
+
+# --- tyre dynamics: a live switch to relaxation and a reset, replayed bit for bit -----------
+
+def step_inputs(tick: int, i: int) -> dict[str, float]:
+    """Steps of slip angle and slip every few ticks, at a low speed (long lag in time)."""
+    return {'speed': 6.0 + i, 'slip': 0.04 if (tick // 13) % 2 else 0.0,
+            'alpha': 0.06 if (tick // 10) % 2 else -0.02, 'fz': 3500.0 + 300.0 * i}
+
+
+def test_live_relaxation_with_switch_and_reset_replays_exactly(tmp_path: Path) -> None:
+    pytest.importorskip('tyre_ros.core.transient')
+    from std_srvs.srv import Trigger
+    ns, n_ticks, switch_at, reset_at = '/test_rec_dyn', 80, 20, 50
+    bag_dir = tmp_path / 'dyn'
+    proc = start_recording_node(tmp_path, ns, bag_dir)
+    t = Tester('tester_dyn')
+    live: dict[str, dict[int, Any]] = {w: {} for w in WHEELS}
+    inputs: dict[str, list[dict[str, float]]] = defaultdict(list)
+    try:
+        t.publishers(ns, WHEELS)
+        t.listen(ns, WHEELS)
+        t.wait_discovery()
+        t.warm_up(WHEELS)
+        params = AsyncParameterClient(t.node, f'{ns}/tyre_node')
+        reset = t.node.create_client(Trigger, f'{ns}/tyre_node/reset_dynamics')
+        assert t.spin_until(lambda: params.services_are_ready()
+                            and reset.service_is_ready(), 20.0), 'no services'
+        for tick in range(n_ticks):
+            if tick == switch_at:
+                future = params.set_parameters([Parameter('dynamics', value='relaxation')])
+                assert t.spin_until(future.done, 15.0)
+                (result,) = future.result().results
+                assert result.successful, result.reason
+            if tick == reset_at:
+                future = reset.call_async(Trigger.Request())
+                assert t.spin_until(future.done, 15.0)
+                assert future.result().success
+            want = {w: len(t.wrenches[w]) + 1 for w in WHEELS}
+            for i, w in enumerate(WHEELS):
+                values = step_inputs(tick, i)
+                t.send(w, values)
+                inputs[w].append(values)
+            assert t.spin_until(lambda want=want: all(len(t.wrenches[w]) >= want[w]
+                                                      for w in WHEELS), 15.0), tick
+            for w in WHEELS:
+                live[w][tick] = t.wrenches[w][-1]
+    except BaseException:
+        proc.kill()
+        raise
+    finally:
+        t.close()
+    assert proc.stop(signal.SIGINT) == 0, proc.stderr()
+    assert 'Traceback' not in proc.stderr()
+
+    def steady(w: str, tick: int) -> tuple[float, ...]:
+        v = inputs[w][tick]
+        r = evaluate_brush(DRY, vx=v['speed'], slip=v['slip'], alpha=v['alpha'], fz=v['fz'])
+        return (float(r.fx), float(r.fy), float(r.mz))
+
+    for w in WHEELS:
+        for tick in (0, switch_at - 1, switch_at, reset_at):   # steady, or from steady
+            got = force(live[w][tick])
+            assert np.allclose((got[0], got[1], got[5]), steady(w, tick), rtol=1e-12,
+                               atol=1e-9), (w, tick)
+        for tick in (switch_at + 10, reset_at + 10):           # just after a step: it lags
+            got = force(live[w][tick])
+            assert abs(got[1] - steady(w, tick)[1]) > 1.0, (w, tick)
+    with open_bag(bag_dir) as bag:
+        replay = run_replay(bag, resolve(bag))
+        comparison = compare_with_recorded(bag, replay)
+        steady_replay = compare_with_recorded(
+            bag, run_replay(bag, resolve(bag), overrides={'dynamics': 'steady'}))
+    assert comparison.identical, comparison.text()
+    assert not steady_replay.identical
+    assert [s.values['dynamics'] for s in replay.segments] == ['steady', 'relaxation']
+    assert any('1 reset_dynamics call(s)' in note for note in replay.notes), replay.notes
+    for w in WHEELS:
+        data = replay.wheels[w]
+        index = {int(s): i for i, s in enumerate(data.t_ns.tolist())}
+        for tick, msg in live[w].items():
+            i = index[stamp_ns(msg)]
+            assert data.segment[i] == (0 if tick < switch_at else 1)
+            assert data.column('fy')[i] == msg.wrench.force.y            # bit for bit
+        alpha_t = data.column('alpha_transient')
+        assert np.isnan(alpha_t[data.segment == 0]).all()
+        assert np.isfinite(alpha_t[data.segment == 1]).all()
+    out = cli('replay', str(bag_dir), '--out', str(tmp_path / 'out'), '--compare')
+    assert out.returncode == 0, out.stderr
+    assert 'replay reproduces the recorded wrenches exactly' in out.stderr
+
+
+def test_replay_with_dynamics_relaxation_lags_a_steady_recording(run: Run,
+                                                                 tmp_path: Path) -> None:
+    """``--dynamics relaxation`` on a steady recording: each wheel starts from its steady
+    force, then the transient slips follow the closed form over the recorded dt."""
+    pytest.importorskip('tyre_ros.core.transient')
+    with open_bag(run.bag) as bag:
+        steady = run_replay(bag, resolve(bag))
+        dyn = run_replay(bag, resolve(bag), overrides={'dynamics': 'relaxation'})
+    assert [s.values['dynamics'] for s in dyn.segments] == ['relaxation', 'relaxation']
+    for w in WHEELS:
+        a, b = steady.wheels[w], dyn.wheels[w]
+        assert a.t_ns.tolist() == b.t_ns.tolist()
+        ok = np.flatnonzero(b.column('status') == Status.OK)
+        first = ok[0]
+        assert math.isclose(b.column('fy')[first], a.column('fy')[first], rel_tol=1e-12)
+        assert not np.allclose(b.column('fy')[ok], a.column('fy')[ok], rtol=1e-6)
+        kappa, alpha = b.column('slip_transient'), b.column('alpha_transient')
+        sigma_x, sigma_y = b.column('sigma_x'), b.column('sigma_y')
+        speed, slip, alpha_in = b.inputs['speed'], b.inputs['slip'], b.inputs['alpha']
+        checked = 0
+        for prev, i in zip(ok[:-1], ok[1:], strict=True):
+            dt = (int(b.t_ns[i]) - int(b.t_ns[prev])) * 1e-9
+            if dt > dyn.segments[0].values['input_timeout'] or min(
+                    b.inputs['fz'][prev], b.inputs['fz'][i]) <= 0.0:   # gap, airborne
+                continue
+            x = abs(speed[i]) * dt
+            want_k = slip[i] + (kappa[prev] - slip[i]) * math.exp(-x / sigma_x[i])
+            want_t = math.tan(alpha_in[i]) + (math.tan(alpha[prev]) - math.tan(alpha_in[i])
+                                              ) * math.exp(-x / sigma_y[i])
+            assert math.isclose(kappa[i], want_k, rel_tol=1e-12, abs_tol=1e-15), (w, i)
+            assert math.isclose(math.tan(alpha[i]), want_t, rel_tol=1e-12,
+                                abs_tol=1e-15), (w, i)
+            checked += 1
+        assert checked > 100
+    rc = cli('replay', str(run.bag), '--out', str(tmp_path / 'dyn'), '--dynamics',
+             'relaxation', '--compare', '--csv', str(tmp_path / 'dyn.csv'))
+    assert rc.returncode == 1 and 'replay differs from the recording' in rc.stderr, rc.stderr
+    header = (tmp_path / 'dyn.csv').read_text().splitlines()[0].split(',')
+    assert {'slip_transient', 'alpha_transient', 'sigma_x', 'sigma_y'} <= set(header)

@@ -7,6 +7,11 @@ Each live change opens a new *segment* whose samples are evaluated with that seg
 ``exact=True`` evaluates through the path the node used for its small live batches
 (``path='scalar'``), so a replay of a node's recording with the same parameters gives the
 same float64 values; ``exact=False`` uses the numpy path (~1e-12 relative difference).
+
+Segments with ``dynamics: relaxation`` are evaluated call by call, in the order the node
+made its computations, through the node's own ``WheelDynamics`` (the same batches, the same
+receive times as ``dt``, the ``~/reset_dynamics`` calls the node recorded on
+``<node>/dynamics_reset`` applied where they happened), so they too are bit for bit.
 """
 
 from __future__ import annotations
@@ -21,11 +26,14 @@ import numpy.typing as npt
 from tyre_ros.bag import Bag
 from tyre_ros.bag.errors import BagError
 from tyre_ros.core.conventions import Status, wrench_fz
+from tyre_ros.core.dynamics_state import WheelDynamics
 from tyre_ros.core.models import ModelResult, TyreModel
-from tyre_ros.core.sync import InputSync
+from tyre_ros.core.sync import InputSync, Sample
 from tyre_ros.replay.inputs import Layout, collect
 
 PARAMETER_EVENTS = '/parameter_events'
+#: the node's ``~/reset_dynamics`` calls, one std_msgs/Header each (suffix of the topic)
+RESET_TOPIC_SUFFIX = '/dynamics_reset'
 INPUT_COLUMNS = ('speed', 'slip', 'alpha', 'fz', 'camber')
 
 
@@ -36,6 +44,46 @@ def wrench_values(result: ModelResult, fz: npt.NDArray[np.float64],
     return [np.asarray(result.fx)[ok], np.asarray(result.fy)[ok],
             wrench_fz(np.asarray(fz)[ok]), np.asarray(result.mx)[ok],
             np.asarray(result.my)[ok], np.asarray(result.mz)[ok]]
+
+
+@dataclass
+class ColumnResult:
+    """A model result assembled from rows of several calls (the relaxation segments, which
+    are evaluated call by call): the same ``fx .. my``, ``status``, ``columns()`` and
+    ``patch_columns()`` as a model's own result."""
+
+    data: dict[str, npt.NDArray[Any]]
+    patch_keys: tuple[str, ...]
+
+    @property
+    def fx(self) -> npt.NDArray[np.float64]:
+        return self.data['fx']
+
+    @property
+    def fy(self) -> npt.NDArray[np.float64]:
+        return self.data['fy']
+
+    @property
+    def mz(self) -> npt.NDArray[np.float64]:
+        return self.data['mz']
+
+    @property
+    def mx(self) -> npt.NDArray[np.float64]:
+        return self.data['mx']
+
+    @property
+    def my(self) -> npt.NDArray[np.float64]:
+        return self.data['my']
+
+    @property
+    def status(self) -> npt.NDArray[np.uint8]:
+        return self.data['status']
+
+    def columns(self) -> dict[str, npt.NDArray[Any]]:
+        return dict(self.data)
+
+    def patch_columns(self) -> dict[str, npt.NDArray[Any]]:
+        return {k: self.data[k] for k in self.patch_keys}
 
 
 @dataclass
@@ -143,12 +191,17 @@ def run_replay(bag: Bag, layout: Layout, *, overrides: Mapping[str, Any] | None 
     overrides = dict(overrides or {})
     notes: list[str] = []
     wrench_topics = [f'{layout.namespace}/{w}/wrench' for w in layout.wheels]
-    events = collect(bag, layout, others=[PARAMETER_EVENTS, *wrench_topics],
+    reset_topics = [t for t in bag.topics if t.endswith(RESET_TOPIC_SUFFIX)]
+    events = collect(bag, layout, others=[PARAMETER_EVENTS, *wrench_topics, *reset_topics],
                      progress=progress)
     node_name, changes = recorded_parameter_changes(
         events.others.get(PARAMETER_EVENTS, []) if use_recorded else [], node)
     if node_name:
         notes.append(f'parameters recorded by {node_name}: {len(changes)} event(s)')
+    reset_topic = f'{node_name or layout.namespace + "/tyre_node"}{RESET_TOPIC_SUFFIX}'
+    resets = [o for o, _, _ in events.others.get(reset_topic, [])]
+    if resets:
+        notes.append(f'{len(resets)} reset_dynamics call(s) recorded on {reset_topic}')
     values = node_defaults()
     builder = ModelBuilder()
     pending = list(changes)
@@ -164,26 +217,51 @@ def run_replay(bag: Bag, layout: Layout, *, overrides: Mapping[str, Any] | None 
         sync.set_constant(wheel, name, value)
     ticks = _ticks(policy, events, wrench_topics, values, notes)
     samples: list[tuple[Any, int]] = []
+    calls: list[int] = []         #: index in ``samples`` where each node computation starts
+    reset_marks: list[int] = []   #: index in ``samples`` before which a reset happened
     seg = 0
-    p_i = 0
-    t_i = 0
+    p_i = t_i = r_i = 0
+    n_p, n_t, n_r = len(pending), len(ticks), len(resets)
     keys = events.keys
     feed = sync.feed
+
+    def catch_up(order: int) -> None:
+        """Parameter changes, resets and timer ticks before ``order``, in bag order."""
+        nonlocal seg, p_i, t_i, r_i
+        while True:
+            o_p = pending[p_i][0] if p_i < n_p else order
+            o_r = resets[r_i] if r_i < n_r else order
+            o_t = ticks[t_i][0] if t_i < n_t else order
+            first = min(o_p, o_r, o_t)
+            if first >= order:
+                return
+            if o_p == first:
+                seg = _apply(pending[p_i], values, overrides, builder, sync, segments, notes)
+                p_i += 1
+            elif o_r == first:
+                reset_marks.append(len(samples))
+                r_i += 1
+            else:
+                batch = sync.tick(ticks[t_i][1])
+                if batch:
+                    calls.append(len(samples))
+                    samples.extend((s, seg) for s in batch)
+                t_i += 1
+
     for order, t_ns, key, value in zip(events.order.tolist(), events.t_ns.tolist(),
                                        events.key.tolist(), events.value.tolist(), strict=True):
-        while p_i < len(pending) and pending[p_i][0] < order:
-            seg = _apply(pending[p_i], values, overrides, builder, sync, segments, notes)
-            p_i += 1
-        while t_i < len(ticks) and ticks[t_i][0] < order:
-            samples.extend((s, seg) for s in sync.tick(ticks[t_i][1]))
-            t_i += 1
+        if ((p_i < n_p and pending[p_i][0] < order) or (t_i < n_t and ticks[t_i][0] < order)
+                or (r_i < n_r and resets[r_i] < order)):
+            catch_up(order)
         wheel, name = keys[key]
         sample = feed(wheel, name, value, t_ns)
         if sample is not None:
+            calls.append(len(samples))
             samples.append((sample, seg))
-    for _, t_tick in ticks[t_i:]:
-        samples.extend((s, seg) for s in sync.tick(t_tick))
+    catch_up(1 << 62)
     wheels = _evaluate(layout.wheels, samples, segments, exact)
+    if any(g.values.get('dynamics') == 'relaxation' for g in segments):
+        _evaluate_dynamics(layout.wheels, samples, calls, reset_marks, segments, wheels)
     return Replay(layout, segments, wheels, policy, bool(node_name), notes)
 
 
@@ -244,8 +322,8 @@ def _evaluate(wheels: Sequence[str], samples: list[tuple[Any, int]], segments: l
         replay = WheelReplay(wheel, t, inputs, seg)
         for segment in segments:
             idx = np.flatnonzero(seg == segment.index)
-            if not idx.size:
-                continue
+            if not idx.size or segment.values.get('dynamics') == 'relaxation':
+                continue  # relaxation: _evaluate_dynamics, call by call
             result = segment.model.evaluate(
                 vx=inputs['speed'][idx], slip=inputs['slip'][idx], alpha=inputs['alpha'][idx],
                 fz=inputs['fz'][idx], camber=inputs['camber'][idx],
@@ -253,3 +331,57 @@ def _evaluate(wheels: Sequence[str], samples: list[tuple[Any, int]], segments: l
             replay.results.append((idx, result))
         out[wheel] = replay
     return out
+
+
+def _evaluate_dynamics(wheels: Sequence[str], samples: list[tuple[Any, int]],
+                       calls: list[int], reset_marks: list[int], segments: list[Segment],
+                       out: dict[str, WheelReplay]) -> None:
+    """The relaxation segments, call by call through ``WheelDynamics`` as the node made
+    them: same batches, same order, segment switches and resets between the same calls."""
+    dynamics = WheelDynamics(wheels, 'steady', float(segments[0].values['input_timeout']))
+    position = dict.fromkeys(wheels, 0)   # next index of each wheel in its WheelReplay
+    rows: dict[tuple[str, int], list[tuple[dict[str, npt.NDArray[Any]], int, int]]] = {}
+    patch_keys: dict[tuple[str, int], tuple[str, ...]] = {}
+    current = -1
+    r_i = 0
+    bounds = [*calls, len(samples)]
+    for k, start in enumerate(calls):
+        batch = samples[start:bounds[k + 1]]
+        seg = batch[0][1]
+        while r_i < len(reset_marks) and reset_marks[r_i] <= start:
+            dynamics.reset()
+            r_i += 1
+        for g in range(current + 1, seg + 1):   # every change in between, in order
+            dynamics.set_mode(str(segments[g].values.get('dynamics', 'steady')))
+            dynamics.input_timeout = float(segments[g].values['input_timeout'])
+        current = max(current, seg)
+        segment = segments[seg]
+        mine: list[Sample] = [s for s, _ in batch]
+        if segment.values.get('dynamics') != 'relaxation':
+            for s in mine:
+                position[s.wheel] += 1
+            continue
+        try:
+            result = dynamics.evaluate(segment.model, mine)
+        except ValueError as exc:  # as the node: the call is lost, nothing published
+            raise BagError(f'the model failed on a recorded computation at '
+                           f'{mine[0].t_ns} ns: {exc}') from None
+        cols = {**result.columns(), **result.patch_columns(),
+                'mx': np.asarray(result.mx), 'my': np.asarray(result.my),
+                'status': np.asarray(result.status)}
+        for i, s in enumerate(mine):
+            key = (s.wheel, seg)
+            if key not in rows:
+                rows[key] = []
+                patch_keys[key] = tuple(result.patch_columns())
+            rows[key].append((cols, i, position[s.wheel]))
+            position[s.wheel] += 1
+    for (wheel, seg_i), got in rows.items():
+        idx = np.asarray([p for _, _, p in got], dtype=np.intp)
+        first = got[0][0]
+        if all(c['status'].size == 1 for c, _, _ in got):
+            data = {name: np.concatenate([c[name] for c, _, _ in got]) for name in first}
+        else:
+            data = {name: np.asarray([c[name][i] for c, i, _ in got],
+                                     dtype=np.asarray(first[name]).dtype) for name in first}
+        out[wheel].results.append((idx, ColumnResult(data, patch_keys[(wheel, seg_i)])))

@@ -12,6 +12,7 @@ import numpy as np
 from tyre_ros.bag import open_bag
 from tyre_ros.config import brush_mapping, read_yaml
 from tyre_ros.core.conventions import SIGN_CONVENTION_TEXT
+from tyre_ros.core.dynamics_state import DYNAMICS_MODES
 from tyre_ros.core.params import BrushParams, parse_overrides
 from tyre_ros.core.sync import POLICIES
 from tyre_ros.replay.compare import compare_with_recorded
@@ -51,6 +52,10 @@ def register(sub: Any) -> None:
     parser.add_argument('--publish-on', choices=POLICIES,
                         help='alignment policy (default: recorded, else all_inputs)')
     parser.add_argument('--input-timeout', type=float, help='stale input age [s]')
+    parser.add_argument('--dynamics', choices=DYNAMICS_MODES,
+                        help='tyre dynamics for the whole run (default: as recorded, else '
+                             'steady); relaxation runs a steady recording through the '
+                             'relaxation lengths')
     parser.add_argument('--ignore-recorded-params', action='store_true',
                         help='do not apply the parameters recorded in the bag')
     parser.add_argument('--fast', action='store_true',
@@ -82,6 +87,8 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, Any]:
         out['publish_on'] = args.publish_on
     if args.input_timeout is not None:
         out['input_timeout'] = float(args.input_timeout)
+    if args.dynamics:
+        out['dynamics'] = args.dynamics
     return out
 
 
