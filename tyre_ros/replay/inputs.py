@@ -1,4 +1,11 @@
-"""Which bag series feed which wheel input: discovery of tyre_node topics and ``--map``."""
+"""Which bag series feed which wheel input: discovery of tyre_node topics and ``--map``.
+
+``--map`` sources: ``TOPIC[:field.path][*SCALE]`` or ``NUMBER``. A field path indexes arrays
+by position (``position[1]``) or, in a ``sensor_msgs/JointState``, by joint name
+(``velocity[fl_wheel_joint]``: the element at that name's place in the message's ``name``
+list, NaN in a message without it); ``*SCALE`` multiplies every value
+(``speed=/joint_states:velocity[fl_wheel_joint]*0.31``: wheel spin times rolling radius).
+"""
 
 from __future__ import annotations
 
@@ -12,9 +19,13 @@ import numpy.typing as npt
 
 from tyre_ros.bag import Bag, FieldExtractor
 from tyre_ros.bag.errors import BagError
+from tyre_ros.bag.vehicle_msgs import JOINT_STATE, decode_joint_state
 from tyre_ros.core.sync import ALL_INPUTS, REQUIRED_INPUTS
 
 FLOAT64 = 'std_msgs/msg/Float64'
+#: ``array[name]`` with a name that is not a number: a JointState element by joint name
+_NAMED_INDEX = re.compile(
+    r'^(?P<array>position|velocity|effort)\[(?P<joint>[^\]]*[^\]0-9][^\]]*)\]$')
 _WHEEL_TOPIC = re.compile(r'^(?P<ns>.*)/(?P<wheel>[^/]+)/(?P<input>speed|slip|alpha|fz|camber)$')
 
 
@@ -27,11 +38,13 @@ class Source:
     topic: str = ''
     field: str = 'data'
     constant: float | None = None
+    scale: float = 1.0
 
     def describe(self) -> str:
         if self.constant is not None:
             return f'{self.wheel}.{self.name} = {self.constant:g}'
-        return f'{self.wheel}.{self.name} <- {self.topic}:{self.field}'
+        factor = f'*{self.scale:g}' if self.scale != 1.0 else ''
+        return f'{self.wheel}.{self.name} <- {self.topic}:{self.field}{factor}'
 
 
 @dataclass(frozen=True)
@@ -53,8 +66,8 @@ def discover(bag: Bag) -> dict[str, dict[str, set[str]]]:
     return found
 
 
-def _parse_map(item: str) -> tuple[str | None, str, str, str, float | None]:
-    """``[WHEEL.]NAME=TOPIC[:field.path]`` or ``[WHEEL.]NAME=NUMBER``."""
+def _parse_map(item: str) -> tuple[str | None, str, str, str, float | None, float]:
+    """``[WHEEL.]NAME=TOPIC[:field.path][*SCALE]`` or ``[WHEEL.]NAME=NUMBER``."""
     key, sep, value = item.partition('=')
     if not sep or not key or not value:
         raise BagError(f'--map {item!r}: expected NAME=TOPIC[:field.path] or NAME=NUMBER')
@@ -68,9 +81,20 @@ def _parse_map(item: str) -> tuple[str | None, str, str, str, float | None]:
     if constant is not None:
         if not math.isfinite(constant):
             raise BagError(f'--map {item!r}: constant {value!r} is not finite')
-        return (wheel if dot else None), name, '', '', constant
+        return (wheel if dot else None), name, '', '', constant, 1.0
+    scale = 1.0
+    head, star, factor = value.rpartition('*')
+    if star:
+        try:
+            scale = float(factor)
+        except ValueError:
+            raise BagError(f'--map {item!r}: scale {factor!r} after "*" is not a number') \
+                from None
+        if not math.isfinite(scale):
+            raise BagError(f'--map {item!r}: scale {factor!r} is not finite')
+        value = head
     topic, colon, path = value.partition(':')
-    return (wheel if dot else None), name, topic, (path if colon else 'data'), None
+    return (wheel if dot else None), name, topic, (path if colon else 'data'), None, scale
 
 
 def resolve(bag: Bag, maps: Sequence[str] = (), wheels: Sequence[str] | None = None,
@@ -99,8 +123,8 @@ def resolve(bag: Bag, maps: Sequence[str] = (), wheels: Sequence[str] | None = N
             mapped = [p for p in parsed if p[1] == name and p[0] in (None, wheel)]
             mapped.sort(key=lambda p: p[0] is None)  # a per-wheel map wins over a global one
             if mapped:
-                _, _, topic, path, constant = mapped[0]
-                source = Source(wheel, name, topic, path, constant)
+                _, _, topic, path, constant, scale = mapped[0]
+                source = Source(wheel, name, topic, path, constant, scale)
             else:
                 topic = f'{namespace}/{wheel}/{name}'
                 if topic not in bag.topics:
@@ -125,9 +149,38 @@ def _check_field(bag: Bag, source: Source) -> None:
     extractor(bag, source)  # raises BagError naming the numeric fields
 
 
-def extractor(bag: Bag, source: Source) -> FieldExtractor:
+def extractor(bag: Bag, source: Source) -> FieldExtractor | JointElementExtractor:
     info = bag.topics[source.topic]
+    named = _NAMED_INDEX.match(source.field)
+    if named:
+        return JointElementExtractor(info.msg_type, named['array'], named['joint'],
+                                     source=source.describe())
     return FieldExtractor(info.msg_type, info.schema_text, source.field)
+
+
+class JointElementExtractor:
+    """One joint's ``position``, ``velocity`` or ``effort`` from ``sensor_msgs/JointState``
+    messages, found by name in each message (NaN where the joint is absent or the array
+    does not match the names)."""
+
+    def __init__(self, msg_type: str, array: str, joint: str, source: str = '') -> None:
+        if msg_type != JOINT_STATE:
+            raise BagError(f'{source}: a joint-name index ({array}[{joint}]) needs a '
+                           f'{JOINT_STATE} topic, not {msg_type}', key=f'{array}[{joint}]')
+        self.array = array
+        self.joint = joint
+
+    def extract_many(self, messages: Sequence[bytes]) -> npt.NDArray[np.float64]:
+        out = np.full(len(messages), np.nan)
+        for k, raw in enumerate(messages):
+            try:
+                msg = decode_joint_state(raw)
+            except ValueError:
+                continue
+            values: tuple[float, ...] = getattr(msg, self.array)
+            if self.joint in msg.names and len(values) == len(msg.names):
+                out[k] = values[msg.names.index(self.joint)]
+        return out
 
 
 def _listing(bag: Bag) -> str:
@@ -188,6 +241,8 @@ def collect(bag: Bag, layout: Layout, others: Sequence[str] = (),
             continue
         for index in indices:
             values = extractor(bag, sources[index]).extract_many(data[topic])
+            if sources[index].scale != 1.0:
+                values = values * sources[index].scale
             parts.append((np.asarray(order[topic], dtype=np.int64),
                           np.asarray(times[topic], dtype=np.int64),
                           np.full(len(values), index, dtype=np.int32), values))

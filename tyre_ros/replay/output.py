@@ -28,6 +28,7 @@ def write_bag(replay: Replay, out: str | Path, *, node_name: str = 'tyre_node',
     ns = replay.layout.namespace
     counts: dict[str, int] = {}
     with BagWriter(str(out), compression=compression) as writer:
+        _write_vehicle_wrench(replay, writer, counts)
         for wheel, data in replay.wheels.items():
             wrench_topic = f'{ns}/{wheel}/wrench'
             patch_topic = f'{ns}/{wheel}/patch'
@@ -49,7 +50,11 @@ def write_bag(replay: Replay, out: str | Path, *, node_name: str = 'tyre_node',
                     messages.append((t_ns, wrench_topic, raw))
                 if every:
                     encoder = PatchEncoder(f'{node_name}: {wheel} patch', wheel, frame)
-                    patch = {k: np.asarray(v)[ok] for k, v in result.patch_columns().items()}
+                    # vehicle replays: the derived wheel states first, as the node sends them
+                    states = {k: v[idx] for k, v in
+                              getattr(replay, 'states', {}).get(wheel, {}).items()}
+                    patch = {k: np.asarray(v)[ok]
+                             for k, v in {**states, **result.patch_columns()}.items()}
                     kind = segment.model.kind
                     for j, t_ns in enumerate(t.tolist()):
                         patch_count += 1
@@ -61,6 +66,23 @@ def write_bag(replay: Replay, out: str | Path, *, node_name: str = 'tyre_node',
                 writer.write(topic, raw, t_ns)
                 counts[topic] = counts.get(topic, 0) + 1
     return counts
+
+
+def _write_vehicle_wrench(replay: Replay, writer: BagWriter, counts: dict[str, int]) -> None:
+    """A vehicle replay's ``vehicle_wrench`` (in the vehicle's base frame)."""
+    from tyre_ros.replay.vehicle import VehicleReplay
+    if not isinstance(replay, VehicleReplay) or replay.vehicle is None:
+        return
+    vehicle = replay.vehicle
+    topic = f'{replay.layout.namespace}/vehicle_wrench'
+    writer.add_topic(topic, WRENCH_TYPE)
+    t = replay.wrench_t_ns
+    values = replay.wrench
+    cols = [values[:, k] for k in range(6)]
+    for t_ns, raw in zip(t.tolist(), wrench_stamped_batch(t, str(vehicle.base_frame), cols),
+                         strict=True):
+        writer.write(topic, raw, t_ns)
+        counts[topic] = counts.get(topic, 0) + 1
 
 
 def write_csv(replay: Replay, out: str | Path) -> int:

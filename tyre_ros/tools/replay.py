@@ -16,9 +16,10 @@ from tyre_ros.core.dynamics_state import DYNAMICS_MODES
 from tyre_ros.core.params import BrushParams, parse_overrides
 from tyre_ros.core.sync import POLICIES
 from tyre_ros.replay.compare import compare_with_recorded
-from tyre_ros.replay.engine import run_replay
+from tyre_ros.replay.engine import Replay, run_replay
 from tyre_ros.replay.inputs import resolve
 from tyre_ros.replay.output import write_bag, write_csv
+from tyre_ros.replay.vehicle import add_vehicle_options, replay_from_args, wants_vehicle
 from tyre_ros.tools.common import add_model_options
 from tyre_ros.tools.progress import Progress
 
@@ -63,6 +64,7 @@ def register(sub: Any) -> None:
                              'what the node computes)')
     parser.add_argument('--compare', action='store_true',
                         help='compare with the wrenches recorded in the bag and report')
+    add_vehicle_options(parser)
     parser.set_defaults(func=run)
 
 
@@ -97,11 +99,16 @@ def run(args: argparse.Namespace) -> int:
     with open_bag(args.bag) as bag:
         for warning in bag.warnings:
             print(f'tyre-ros replay: warning: {warning}', file=sys.stderr)
-        layout = resolve(bag, args.maps, args.wheels, args.namespace)
         progress = Progress(bag.message_count, 'reading')
-        replay = run_replay(bag, layout, overrides=overrides,
-                            use_recorded=not args.ignore_recorded_params, exact=not args.fast,
-                            progress=progress)
+        replay: Replay
+        if wants_vehicle(bag, args):
+            replay = replay_from_args(bag, args, overrides, progress)
+            layout = replay.layout
+        else:
+            layout = resolve(bag, args.maps, args.wheels, args.namespace)
+            replay = run_replay(bag, layout, overrides=overrides,
+                                use_recorded=not args.ignore_recorded_params,
+                                exact=not args.fast, progress=progress)
         progress.done()
         report = compare_with_recorded(bag, replay) if args.compare else None
     counts = write_bag(replay, args.out)
