@@ -185,10 +185,9 @@ class VehicleSync:
             joint = steer.get(name)
             if joint is not None and position_ok:
                 value = float(position[i])
-                if not abs(value) < STEER_LIMIT:
+                if not abs(value) < STEER_LIMIT:   # the kinematics reject it (status)
                     self.problems[name] = (f'steer joint {name} at {value!r} rad '
                                            f'({math.degrees(value):.1f} deg) is beyond +-90 deg')
-                    value = _NAN
                 elif name in self.problems:
                     del self.problems[name]
                 joint.value = value

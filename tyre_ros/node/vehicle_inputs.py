@@ -42,7 +42,7 @@ from tyre_ros.bag.vehicle_msgs import (
     decode_joint_state,
     decode_odometry,
 )
-from tyre_ros.core.conventions import wrench_fz
+from tyre_ros.core.conventions import status_text, wrench_fz
 from tyre_ros.core.sync import Sample
 from tyre_ros.core.vehicle_frames import Wrench, contact_poses, vehicle_wrench
 from tyre_ros.core.vehicle_sync import (
@@ -70,25 +70,29 @@ INPUT_TYPES: Final[dict[str, tuple[Any, str]]] = {
 # --- vehicle.* parameters ---------------------------------------------------------------------
 
 def _spec_text(spec: Any) -> str:
-    unit = getattr(spec, 'unit', '')
+    unit = str(getattr(spec, 'unit', ''))
+    rng = spec.range_text() if hasattr(spec, 'range_text') else ''
     text = str(getattr(spec, 'description', '')) or spec.name
-    return f'{text} Unit: {unit}. Read-only.' if unit else f'{text} Read-only.'
+    if unit and unit != '-':
+        text += f' Unit: {unit}.'
+    if rng:
+        text += f' Range: {rng}.'
+    return text + ' Read-only (inputs: vehicle).'
 
 
 def declare_vehicle(node: Any) -> dict[str, Any]:
     """Declare ``vehicle.<name>`` for every field of ``VEHICLE_SCHEMA`` (read-only); return
-    ``{ros name: value}``."""
+    ``{ros name: value}``. Numbers may be written as integers (dynamic typing; the core
+    validator converts them and names a bad one)."""
     from tyre_ros.core.vehicle import VEHICLE_SCHEMA
     values: dict[str, Any] = {}
     for spec in VEHICLE_SCHEMA:
         name = VEHICLE_PREFIX + spec.name
-        default = getattr(spec, 'default', None)
-        if isinstance(default, tuple):
-            default = list(default)
+        default: Any = list(spec.default) if isinstance(spec.default, tuple) else spec.default
         descriptor = ParameterDescriptor(name=name, description=_spec_text(spec),
                                          read_only=True)
-        if isinstance(default, float):
-            descriptor.dynamic_typing = True   # ``mass: 1500`` in YAML is fine
+        if str(getattr(spec, 'kind', '')).startswith('double'):
+            descriptor.dynamic_typing = True
         param = node.declare_parameter(name, default, descriptor)
         value = param.value
         values[name] = list(value) if isinstance(value, (list, tuple)) or \
@@ -96,12 +100,13 @@ def declare_vehicle(node: Any) -> dict[str, Any]:
     return values
 
 
-def vehicle_from_values(values: Mapping[str, Any], source: str = 'vehicle.*') -> Any:
-    """The validated ``Vehicle`` from ``vehicle.*`` parameter values."""
+def vehicle_from_values(values: Mapping[str, Any], source: str = 'tyre_node parameters') -> Any:
+    """The validated ``Vehicle`` from ``vehicle.*`` parameter values (errors name
+    ``vehicle.<key>``)."""
     from tyre_ros.core.vehicle import vehicle_from_mapping
     mapping = {k[len(VEHICLE_PREFIX):]: v for k, v in values.items()
                if k.startswith(VEHICLE_PREFIX)}
-    return vehicle_from_mapping(mapping, source=source)
+    return vehicle_from_mapping(mapping, source=source, prefix=VEHICLE_PREFIX)
 
 
 def make_sync(vehicle: Any, values: Mapping[str, Any]) -> VehicleSync:
@@ -153,12 +158,9 @@ def total_wrench(vehicle: Any, steer: Sequence[float],
 
 
 def kinematics_reason(code: int) -> str:
-    try:
-        from tyre_ros.core.vehicle import status_text  # type: ignore[attr-defined]
-        return f'kinematics: {status_text(code)}'
-    except (ImportError, AttributeError):
-        from tyre_ros.core.conventions import status_text as tyre_status_text
-        return f'kinematics: {tyre_status_text(code)}'
+    """The reason the kinematics rejected a wheel (``wheel_states`` status codes are the
+    shared ``Status`` codes)."""
+    return f'wheel state: {status_text(code)}'
 
 
 # --- the node front end ------------------------------------------------------------------------

@@ -116,7 +116,8 @@ def _vehicle(values: Mapping[str, Any], vehicle: Any) -> Any:
         raise BagError('no vehicle description: the bag has no recorded vehicle.* parameters; '
                        'give --vehicle FILE (e.g. config/vehicle.yaml)')
     from tyre_ros.core.vehicle import vehicle_from_mapping
-    return vehicle_from_mapping(mapping, source='recorded vehicle.* parameters')
+    return vehicle_from_mapping(mapping, source='recorded vehicle.* parameters',
+                                prefix=VEHICLE_PREFIX)
 
 
 def run_vehicle_replay(bag: Bag, *, vehicle: Any = None, topics: VehicleTopics | None = None,
@@ -327,13 +328,23 @@ def wants_vehicle(bag: Bag, args: Any) -> bool:
         _of_type(bag, JOINT_STATE))
 
 
+def load_vehicle_file(path: str) -> Any:
+    """A ``Vehicle`` from a YAML file (a ROS params file or a ``vehicle:`` mapping)."""
+    try:
+        from tyre_ros.config import load_vehicle  # type: ignore[attr-defined]
+    except ImportError:
+        from tyre_ros.config import read_yaml
+        from tyre_ros.core.vehicle import vehicle_from_document
+        return vehicle_from_document(read_yaml(path), source=path)
+    return load_vehicle(path)
+
+
 def replay_from_args(bag: Bag, args: Any, overrides: Mapping[str, Any],
                      progress: Callable[[int], None] | None = None) -> VehicleReplay:
     """``tyre-ros replay --vehicle ...``: the CLI options to ``run_vehicle_replay``."""
     car = None
     if getattr(args, 'vehicle', None):
-        from tyre_ros.core.vehicle import load_vehicle
-        car = load_vehicle(args.vehicle)
+        car = load_vehicle_file(args.vehicle)
     topics = find_topics(bag, args.odom_topic, args.joint_states_topic, args.imu_topic)
     return run_vehicle_replay(bag, vehicle=car, topics=topics, namespace=args.namespace,
                               overrides=overrides,
