@@ -54,6 +54,7 @@ class WheelState:
     sigma_x: float = _NAN
     sigma_y: float = _NAN
     alpha_transient: float = _NAN
+    last_step: str = ''         #: ``transient_status_text`` of the last valid step
 
 
 class WheelDynamics:
@@ -125,9 +126,9 @@ class WheelDynamics:
         wheels = self.wheels
         timeout_ns = self._timeout_ns
         n = len(samples)
-        dt = np.zeros(n)
-        slip0 = np.zeros(n)
-        tan0 = np.zeros(n)
+        dt = [0.0] * n
+        slip0 = [0.0] * n
+        tan0 = [0.0] * n
         starts: list[int] = []
         for i, s in enumerate(samples):
             w = wheels[s.wheel]
@@ -146,13 +147,15 @@ class WheelDynamics:
             if not w.started:
                 starts.append(i)
         if starts:
-            steady = TransientState.steady(np.asarray(slip, dtype=np.float64)[starts],
-                                           np.asarray(alpha, dtype=np.float64)[starts])
-            slip0[starts] = steady.slip
-            tan0[starts] = steady.tan_alpha
-        result, state = step_transient(
-            model, TransientState(slip=slip0, tan_alpha=tan0), dt=dt, vx=vx, slip=slip,
-            alpha=alpha, fz=fz, camber=camber, path=path)
+            steady = TransientState.steady([slip[i] for i in starts],
+                                           [alpha[i] for i in starts])
+            for i, k, t in zip(starts, steady.slip.tolist(), steady.tan_alpha.tolist(),
+                               strict=True):
+                slip0[i] = k
+                tan0[i] = t
+        state_in = TransientState(slip=np.array(slip0), tan_alpha=np.array(tan0))
+        result, state = step_transient(model, state_in, dt=dt, vx=vx, slip=slip, alpha=alpha,
+                                       fz=fz, camber=camber, path=path)
         status = np.asarray(result.status).tolist()
         new_slip = np.asarray(state.slip).tolist()
         new_tan = np.asarray(state.tan_alpha).tolist()
@@ -180,6 +183,7 @@ class WheelDynamics:
             ('alpha transient [rad]', repr(w.alpha_transient) if w.started else 'nan'),
             ('sigma_x [m]', repr(w.sigma_x)),
             ('sigma_y [m]', repr(w.sigma_y)),
+            ('dynamics last step', w.last_step),
             ('dynamics starts from steady', str(w.steady_starts)),
             ('dynamics gaps > input_timeout', str(w.gaps)),
             ('dynamics time backwards', str(w.time_backwards)),
@@ -190,13 +194,16 @@ class WheelDynamics:
 def _remember(result: Any, samples: Sequence[Sample], status: list[int],
               wheels: dict[str, WheelState]) -> None:
     """Keep the last sigma and alpha' of each valid sample for the diagnostics."""
+    from .transient import transient_status_text
     sigma_x = np.asarray(result.sigma_x).tolist()
     sigma_y = np.asarray(result.sigma_y).tolist()
     alpha_t = np.asarray(result.alpha_transient).tolist()
+    codes = np.asarray(result.transient_status).tolist()
     for i, s in enumerate(samples):
         if not status[i]:
             w = wheels[s.wheel]
             w.sigma_x = float(sigma_x[i])
             w.sigma_y = float(sigma_y[i])
             w.alpha_transient = float(alpha_t[i])
+            w.last_step = transient_status_text(codes[i])
 
