@@ -16,6 +16,7 @@ import yaml
 
 from tyre_ros.core.errors import TyreModelError
 from tyre_ros.core.params import BrushParams
+from tyre_ros.core.vehicle import Vehicle, vehicle_from_document
 
 #: Where the brush parameters sit inside a ROS params file.
 BRUSH_NAMESPACE = 'brush'
@@ -82,3 +83,10 @@ def load_brush_params(path: str | Path | None = None, overrides: Iterable[str] =
         mapping = brush_mapping(read_yaml(path), source=str(path))
         params = BrushParams.from_mapping(mapping, source=str(path), base=params)
     return params.with_overrides(overrides)
+
+
+def load_vehicle(path: str | Path) -> Vehicle:
+    """The validated ``Vehicle`` of a YAML file: a ROS params file
+    (``<node>: ros__parameters: vehicle: {...}``, e.g. ``config/vehicle.yaml``),
+    ``{vehicle: {...}}`` or flat keys. Errors name the file and the key."""
+    return vehicle_from_document(read_yaml(path), source=str(path))

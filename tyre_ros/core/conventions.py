@@ -71,6 +71,7 @@ class Status(enum.IntEnum):
     STIFFNESS_NOT_POSITIVE = 7
     SPEED_BELOW_MODEL = 8
     OUT_OF_RANGE = 9
+    STEER_OUT_OF_RANGE = 12
 
 
 STATUS_TEXT: Final[dict[Status, str]] = {
@@ -84,6 +85,7 @@ STATUS_TEXT: Final[dict[Status, str]] = {
     Status.STIFFNESS_NOT_POSITIVE: 'tread stiffness not positive at this load',
     Status.SPEED_BELOW_MODEL: 'speed too low for the model',
     Status.OUT_OF_RANGE: 'input outside the property file ranges',
+    Status.STEER_OUT_OF_RANGE: '|steer| >= 90 deg (wheel kinematics)',
 }
 
 
