@@ -34,7 +34,8 @@ from typing import Final, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from .conventions import ALPHA_LIMIT, SLIP_LOCKED, Regime, Status, status_text
+from .conventions import (ALPHA_LIMIT, FZ_MAX, SLIP_LOCKED, SLIP_MAX, VX_MAX, Regime, Status,
+                          status_text)
 from .params import BrushParams
 
 FloatArray = npt.NDArray[np.float64]
@@ -110,10 +111,13 @@ def evaluate_brush(params: BrushParams, *, vx: ArrayLike, slip: ArrayLike, alpha
     """Evaluate the brush model on broadcastable inputs (units and signs: MODEL.md §1).
 
     Never raises for bad samples: a NaN or infinite input, ``slip < -1``,
-    ``|alpha| >= pi/2``, a load whose deflection reaches the unloaded radius, or a load at
-    which friction or lateral stiffness would not be positive gives NaN outputs and a
-    ``status`` naming the problem for that sample only. ``fz <= 0`` gives zero forces and
-    regime ``AIRBORNE``.
+    ``|alpha| >= pi/2``, an input beyond the numeric domain (``|vx| > VX_MAX``,
+    ``slip > SLIP_MAX``, ``fz > FZ_MAX``), a load whose deflection reaches the unloaded
+    radius, or a load at which friction or lateral stiffness would not be positive gives
+    NaN outputs and a ``status`` naming the problem for that sample only. ``fz <= 0`` gives
+    zero forces and regime ``AIRBORNE`` (the load-dependent terms at zero load). Last, any
+    sample whose outputs are not all finite gets ``NON_FINITE_RESULT`` and NaN outputs: a
+    status ``OK`` always means finite outputs, and both paths give the same status.
 
     ``path`` picks the implementation: ``'auto'`` (scalar for at most ``SMALL_BATCH``
     samples, numpy otherwise), ``'scalar'`` or ``'vector'``. The two agree to ~1e-12
@@ -138,14 +142,16 @@ def _vector_batch(params: BrushParams, flat: list[FloatArray],
                   shape: tuple[int, ...]) -> BrushResult:
     """The numpy path, chunk by chunk, into preallocated outputs of ``shape``."""
     n = flat[0].size
-    buf = {name: np.empty(n) for name in _FLOAT_FIELDS}
+    block = np.empty((len(_FLOAT_FIELDS), n))  # one row per float output (one finite check)
+    buf = dict(zip(_FLOAT_FIELDS, block, strict=True))
     regime = np.empty(n, dtype=np.int8)
     status = np.empty(n, dtype=np.uint8)
     vx_, slip_, alpha_, fz_ = flat
     for lo in range(0, n, CHUNK):
         hi = min(n, lo + CHUNK)
         _vector(params, vx_[lo:hi], slip_[lo:hi], alpha_[lo:hi], fz_[lo:hi],
-                {k: v[lo:hi] for k, v in buf.items()}, regime[lo:hi], status[lo:hi])
+                {k: v[lo:hi] for k, v in buf.items()}, block[:, lo:hi], regime[lo:hi],
+                status[lo:hi])
     shaped = {k: v.reshape(shape) for k, v in buf.items()}
     return BrushResult(regime=regime.reshape(shape), status=status.reshape(shape), **shaped)
 
@@ -183,6 +189,7 @@ def _small_rows(params: BrushParams, cols: Sequence[list[float]],
 
 _N_OUT: Final[int] = len(_FLOAT_FIELDS) + 2
 _INVALID_ROW: Final[tuple[float, ...]] = (_NAN,) * len(_FLOAT_FIELDS)
+_INF: Final[float] = math.inf
 
 
 def _invalid(code: Status) -> tuple[float, ...]:
@@ -191,14 +198,11 @@ def _invalid(code: Status) -> tuple[float, ...]:
 
 def _scalar(p: BrushParams, vx: float, s: float, alpha: float, fz: float) -> tuple[float, ...]:
     """One sample; returns the float fields in ``_FLOAT_FIELDS`` order, regime, status."""
-    if math.isnan(vx) or math.isnan(s) or math.isnan(alpha) or math.isnan(fz):
-        return _invalid(Status.NAN_INPUT)
-    if math.isinf(vx) or math.isinf(s) or math.isinf(alpha) or math.isinf(fz):
-        return _invalid(Status.INF_INPUT)
-    if s < SLIP_LOCKED:
-        return _invalid(Status.SLIP_BELOW_LOCKED)
-    if abs(alpha) >= ALPHA_LIMIT:
-        return _invalid(Status.ALPHA_OUT_OF_RANGE)
+    # the input domain in one test (comparisons are False for NaN, so NaN and inf fail it)
+    if not (abs(vx) <= VX_MAX and SLIP_LOCKED <= s <= SLIP_MAX and abs(alpha) < ALPHA_LIMIT
+            and -_INF < fz <= FZ_MAX):
+        return _invalid(_input_status(vx, s, alpha, fz))
+    fzl = fz if fz > 0.0 else 0.0  # an airborne wheel carries no load
     ta = math.tan(alpha)
     vs_norm = math.hypot(s, ta)
     vs = abs(vx) * vs_norm
@@ -207,8 +211,8 @@ def _scalar(p: BrushParams, vx: float, s: float, alpha: float, fz: float) -> tup
     else:
         cos_b, sin_b = 1.0, 0.0
     beta = math.atan2(ta, s)
-    dmu = p.mu_load_gradient * (fz - p.mu_reference_load)
-    cpy = p.cpy0 + p.cpy_load_gradient * (fz - p.cpy_reference_load)
+    dmu = p.mu_load_gradient * (fzl - p.mu_reference_load)
+    cpy = p.cpy0 + p.cpy_load_gradient * (fzl - p.cpy_reference_load)
     gx = p.cpx * s
     gy = cpy * ta
     th_norm = math.hypot(gx, gy)
@@ -220,6 +224,8 @@ def _scalar(p: BrushParams, vx: float, s: float, alpha: float, fz: float) -> tup
     mu_adh = math.hypot(p.mu_x0 * cos_t, p.mu_y0 * sin_t) + dmu
     mu_sl = math.hypot(p.mu_x0 * cos_b, p.mu_y0 * sin_b) / (1.0 + p.mu_speed_decay * vs) + dmu
     if fz <= 0.0:
+        if not math.isfinite(mu_adh + mu_sl + vs + cpy + theta + beta):  # the last guard
+            return _invalid(Status.NON_FINITE_RESULT)
         return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, mu_adh, mu_sl, vs, cpy, theta, beta, 0.0,
                 float(Regime.AIRBORNE), float(Status.OK))
     dz = fz / p.vertical_stiffness
@@ -251,22 +257,45 @@ def _scalar(p: BrushParams, vx: float, s: float, alpha: float, fz: float) -> tup
     mz = -(cpy * a2 * a * one_m * one_m * (1.0 + 2.0 * xi) / 6.0 * sy
            - 0.1875 * mu_sl * fz * a * (one_m * one_p) ** 2 * sin_b)
     used = math.hypot(fx, fy) / fz
-    return (fx, fy, mz, a, xi * a, 0.5 * one_m, mu_adh, mu_sl, vs, cpy, theta, beta, used,
+    xt = xi * a
+    frac = 0.5 * one_m
+    # the last guard: every output finite (a sum of finite outputs cannot overflow here)
+    if not math.isfinite(fx + fy + mz + a + xt + frac + mu_adh + mu_sl + vs + cpy + theta
+                         + beta + used):
+        return _invalid(Status.NON_FINITE_RESULT)
+    return (fx, fy, mz, a, xt, frac, mu_adh, mu_sl, vs, cpy, theta, beta, used,
             float(regime), float(Status.OK))
+
+
+def _input_status(vx: float, s: float, alpha: float, fz: float) -> Status:
+    """Why a sample is outside the input domain (first reason wins)."""
+    if math.isnan(vx) or math.isnan(s) or math.isnan(alpha) or math.isnan(fz):
+        return Status.NAN_INPUT
+    if math.isinf(vx) or math.isinf(s) or math.isinf(alpha) or math.isinf(fz):
+        return Status.INF_INPUT
+    if s < SLIP_LOCKED:
+        return Status.SLIP_BELOW_LOCKED
+    if abs(alpha) >= ALPHA_LIMIT:
+        return Status.ALPHA_OUT_OF_RANGE
+    return Status.INPUT_BEYOND_DOMAIN  # |vx| > VX_MAX, slip > SLIP_MAX or fz > FZ_MAX
 
 
 # --- vector path --------------------------------------------------------------------------
 
 def _vector(p: BrushParams, vx: FloatArray, s: FloatArray, alpha: FloatArray, fz: FloatArray,
-            out: dict[str, FloatArray], regime: npt.NDArray[np.int8],
+            out: dict[str, FloatArray], block: FloatArray, regime: npt.NDArray[np.int8],
             status: npt.NDArray[np.uint8]) -> None:
-    """One chunk of the numpy path; writes into ``out``, ``regime`` and ``status``.
+    """One chunk of the numpy path; writes into ``out`` (rows of ``block``), ``regime`` and
+    ``status``.
 
     Written for speed: ``sqrt(x*x + y*y)`` instead of ``hypot`` (8x faster here, and inputs
-    are bounded), 0/0 guards by adding the zero mask instead of ``where``, and the detailed
-    validity checks only when a cheap combined check finds a bad sample.
+    are bounded by the domain), 0/0 guards by adding the zero mask instead of ``where``, and
+    the detailed validity checks only when a cheap combined check finds a bad sample.
     """
     with np.errstate(all='ignore'):
+        loaded = fz > 0.0
+        all_loaded = bool(loaded.all())
+        fzl = fz if all_loaded else np.where(loaded, fz, 0.0)  # airborne: no load
         ta = np.tan(alpha)
         vs_norm = np.sqrt(s * s + ta * ta)
         vs = out['sliding_speed']
@@ -275,9 +304,9 @@ def _vector(p: BrushParams, vx: FloatArray, s: FloatArray, alpha: FloatArray, fz
         denom = vs_norm + rest
         cos_b = (s + rest) / denom          # direction of sliding; (1, 0) at rest
         sin_b = ta / denom
-        dmu = p.mu_load_gradient * (fz - p.mu_reference_load)
+        dmu = p.mu_load_gradient * (fzl - p.mu_reference_load)
         cpy = out['cpy']
-        np.multiply(p.cpy_load_gradient, fz - p.cpy_reference_load, out=cpy)
+        np.multiply(p.cpy_load_gradient, fzl - p.cpy_reference_load, out=cpy)
         cpy += p.cpy0
         gx = p.cpx * s
         gy = cpy * ta
@@ -297,17 +326,17 @@ def _vector(p: BrushParams, vx: FloatArray, s: FloatArray, alpha: FloatArray, fz
         np.sqrt(cos_m * cos_m + sin_m * sin_m, out=mu_sl)
         mu_sl /= p.mu_speed_decay * vs + 1.0
         mu_sl += dmu
-        dz = fz / p.vertical_stiffness
+        dz = fzl / p.vertical_stiffness
         a2 = dz * (2.0 * p.unloaded_radius - dz)
         a = out['contact_half_length']
         np.sqrt(a2, out=a)
         onep = 1.0 + s
         locked = onep == 0.0
-        h = 3.0 * mu_adh * fz * onep
+        h = 3.0 * mu_adh * fzl * onep
         xi = out['transition_x']
         np.divide(4.0 * a2 * th_norm, h, out=xi)
         xi -= 1.0
-        np.minimum(xi, 1.0, out=xi)
+        np.fmin(xi, 1.0, out=xi)  # fmin: 0/0 where h = 0 is total sliding, as in _scalar
         inv_onep = 1.0 / (onep + locked)   # the adhesion terms vanish where s = -1
         sx = s * inv_onep
         sy = ta * inv_onep
@@ -315,7 +344,7 @@ def _vector(p: BrushParams, vx: FloatArray, s: FloatArray, alpha: FloatArray, fz
         one_p = 1.0 + xi
         om2 = one_m * one_m
         k_adh = 0.5 * a2 * om2
-        mu_fz = mu_sl * fz
+        mu_fz = mu_sl * fzl
         f_sl = mu_fz * (0.25 * one_p * one_p * (2.0 - xi))
         fx = out['fx']
         np.multiply(p.cpx * k_adh, sx, out=fx)
@@ -334,7 +363,7 @@ def _vector(p: BrushParams, vx: FloatArray, s: FloatArray, alpha: FloatArray, fz
         np.arctan2(ta, s, out=out['beta'])
         used = out['friction_used']
         np.sqrt(fx * fx + fy * fy, out=used)
-        used /= fz
+        used /= fzl
         total = xi >= 1.0
         # PARTIAL_SLIDING (2), +1 where total sliding, -1 where rolling (no slip at all)
         regime[:] = total
@@ -342,38 +371,46 @@ def _vector(p: BrushParams, vx: FloatArray, s: FloatArray, alpha: FloatArray, fz
         regime += np.int8(Regime.PARTIAL_SLIDING)
         xi *= a
         status[:] = Status.OK
-        loaded = fz > 0.0
+        # the input domain; comparisons are False for NaN, so NaN and +-inf fail them too
+        inside = np.abs(vx) <= VX_MAX
+        inside &= s >= SLIP_LOCKED
+        inside &= s <= SLIP_MAX
+        inside &= np.abs(alpha) < ALPHA_LIMIT
+        inside &= fz <= FZ_MAX
+        model_bad = ((dz >= p.unloaded_radius) | (cpy <= 0.0) | (mu_adh <= 0.0)
+                     | (mu_sl <= 0.0))
         # wheels off the ground: zero forces whatever the load-dependent terms say
-        if not loaded.all():
+        if not all_loaded:
             air = ~loaded
             for name in ('fx', 'fy', 'mz', 'contact_half_length', 'transition_x',
                          'adhesion_fraction', 'friction_used'):
                 out[name][air] = 0.0
             regime[air] = Regime.AIRBORNE
-        # invalid samples, most fundamental reason last so that it wins
-        suspect = ~np.isfinite(vx + s + alpha + fz)
-        suspect |= s < SLIP_LOCKED
-        suspect |= np.abs(alpha) >= ALPHA_LIMIT
-        suspect |= loaded & ((dz >= p.unloaded_radius) | (cpy <= 0.0) | (mu_adh <= 0.0)
-                             | (mu_sl <= 0.0))
-        if suspect.any():
-            _mark_invalid(p, vx, s, alpha, fz, loaded, dz, cpy, mu_adh, mu_sl, out, regime,
-                          status)
+            inside &= fz > -np.inf
+            model_bad &= loaded
+        # invalid samples; last guard: every output of an ok sample finite
+        if not (inside.all() and not model_bad.any() and np.isfinite(block).all()):
+            _mark_invalid(p, vx, s, alpha, fz, loaded, dz, cpy, mu_adh, mu_sl, out, block,
+                          regime, status)
 
 
 def _mark_invalid(p: BrushParams, vx: FloatArray, s: FloatArray, alpha: FloatArray,
                   fz: FloatArray, loaded: npt.NDArray[np.bool_], dz: FloatArray,
                   cpy: FloatArray, mu_adh: FloatArray, mu_sl: FloatArray,
-                  out: dict[str, FloatArray], regime: npt.NDArray[np.int8],
-                  status: npt.NDArray[np.uint8]) -> None:
-    """Give invalid samples their status (the first reason in ``_scalar``'s order)."""
+                  out: dict[str, FloatArray], block: FloatArray,
+                  regime: npt.NDArray[np.int8], status: npt.NDArray[np.uint8]) -> None:
+    """Give invalid samples their status (the first reason in ``_scalar``'s order; most
+    fundamental reason last so that it wins) and NaN outputs."""
     bad_nan = np.isnan(vx) | np.isnan(s) | np.isnan(alpha) | np.isnan(fz)
     bad_inf = np.isinf(vx) | np.isinf(s) | np.isinf(alpha) | np.isinf(fz)
     beyond = loaded & (dz >= p.unloaded_radius)
     fric = (mu_adh <= 0.0) | (mu_sl <= 0.0)
-    checks = ((loaded & fric, Status.FRICTION_NOT_POSITIVE),
+    domain = (np.abs(vx) > VX_MAX) | (s > SLIP_MAX) | (fz > FZ_MAX)
+    checks = ((~np.isfinite(block).all(axis=0), Status.NON_FINITE_RESULT),
+              (loaded & fric, Status.FRICTION_NOT_POSITIVE),
               (loaded & (cpy <= 0.0), Status.STIFFNESS_NOT_POSITIVE),
               (beyond, Status.LOAD_BEYOND_MODEL),
+              (domain, Status.INPUT_BEYOND_DOMAIN),
               (np.abs(alpha) >= ALPHA_LIMIT, Status.ALPHA_OUT_OF_RANGE),
               (s < SLIP_LOCKED, Status.SLIP_BELOW_LOCKED),
               (bad_inf, Status.INF_INPUT), (bad_nan, Status.NAN_INPUT))
@@ -381,8 +418,7 @@ def _mark_invalid(p: BrushParams, vx: FloatArray, s: FloatArray, alpha: FloatArr
     for mask, code in checks:
         status[mask] = code
         invalid |= mask
-    for arr in out.values():
-        arr[invalid] = _NAN
+    block[:, invalid] = _NAN
     regime[invalid] = Regime.INVALID
 
 

@@ -15,7 +15,9 @@ Everything in tyre_ros follows ``MODEL.md`` section 1:
 * Outputs: Fx positive = traction, Fy, Mz (aligning moment) in the same frame.
 
 Status codes are shared by every model so that the node, the CLI and the replay tool report
-invalid samples the same way.
+invalid samples the same way. Every model checks its inputs against the numeric domain below
+(``VX_MAX``...) and, last, its outputs: a sample whose status is ``OK`` has finite outputs
+(``docs/input_domain.md``).
 """
 
 from __future__ import annotations
@@ -47,6 +49,21 @@ ALPHA_LIMIT: Final[float] = 0.5 * math.pi
 #: The smallest slip ratio (locked wheel), inclusive.
 SLIP_LOCKED: Final[float] = -1.0
 
+# The numeric input domain every model accepts (``docs/input_domain.md``), inclusive. Beyond
+# it a sample gets ``Status.INPUT_BEYOND_DOMAIN``: no tyre runs there, and the equations
+# would overflow float64 (vx^4, kappa^2 vx^2, ...). Any finite fz <= 0 is a wheel off the
+# ground (no lower bound).
+#: The largest |vx| a model accepts, m/s.
+VX_MAX: Final[float] = 1.0e3
+#: The largest slip ratio a model accepts (e.g. 1000 m/s of wheel speed at 1 mm/s).
+SLIP_MAX: Final[float] = 1.0e6
+#: The largest vertical load a model accepts, N.
+FZ_MAX: Final[float] = 1.0e7
+#: The largest |camber| a model accepts (exclusive), rad.
+CAMBER_LIMIT: Final[float] = 0.5 * math.pi
+#: The largest inflation pressure a model accepts, Pa (Magic Formula files with NOMPRES).
+PRESSURE_MAX: Final[float] = 1.0e8
+
 SIGN_CONVENTION_TEXT: Final[str] = (
     'Units and signs (ISO 8855 / TYDEX-W contact frame, x forward, y left, z up; SI units):\n'
     '  vx     wheel-centre longitudinal speed [m/s]\n'
@@ -71,6 +88,8 @@ class Status(enum.IntEnum):
     STIFFNESS_NOT_POSITIVE = 7
     SPEED_BELOW_MODEL = 8
     OUT_OF_RANGE = 9
+    INPUT_BEYOND_DOMAIN = 10
+    NON_FINITE_RESULT = 11
     STEER_OUT_OF_RANGE = 12
 
 
@@ -85,6 +104,10 @@ STATUS_TEXT: Final[dict[Status, str]] = {
     Status.STIFFNESS_NOT_POSITIVE: 'tread stiffness not positive at this load',
     Status.SPEED_BELOW_MODEL: 'speed too low for the model',
     Status.OUT_OF_RANGE: 'input outside the property file ranges',
+    Status.INPUT_BEYOND_DOMAIN: (
+        f'input beyond the numeric domain (|vx| > {VX_MAX:g} m/s, slip > {SLIP_MAX:g}, '
+        f'fz > {FZ_MAX:g} N, |camber| >= 90 deg or pressure > {PRESSURE_MAX:g} Pa)'),
+    Status.NON_FINITE_RESULT: 'the model gave a non-finite result at this input',
     Status.STEER_OUT_OF_RANGE: '|steer| >= 90 deg (wheel kinematics)',
 }
 
