@@ -1048,8 +1048,8 @@ class Bag:
         return out
 
     def skip_summary(self) -> str:
-        """One line: how many messages were skipped, of which topics, in how many places;
-        '' when nothing was."""
+        """One line: how many messages were skipped, in how many places, of which topics
+        ('48 message(s) in 1 damaged part(s) of the bag (/a 24, /b 24)'); '' when none."""
         skips = self.skips
         if not skips:
             return ''
@@ -1060,11 +1060,10 @@ class Bag:
             for name, n in item.topics.items():
                 old = topics.get(name, 0)
                 topics[name] = None if n is None or old is None else old + n
-        lost = f'{known} message(s)' + (f' and an unknown number in {unknown} unreadable '
-                                        'part(s)' if unknown else '')
+        lost = f'{known} message(s)' + (' and an unknown number' if unknown else '')
         listing = ', '.join(t if n is None else f'{t} {n}' for t, n in sorted(topics.items()))
-        return (f'skipped {lost} of the bag ({len(skips)} damaged part(s)'
-                + (f'; {listing}' if listing else '') + ')')
+        return (f'{lost} in {len(skips)} damaged part(s) of the bag'
+                + (f' ({listing})' if listing else ''))
 
     @property
     def truncated(self) -> bool:

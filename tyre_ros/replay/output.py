@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
+
 import numpy as np
 
 from tyre_ros.bag import BagWriter
 from tyre_ros.bag.cdr_write import wrench_stamped_batch
 from tyre_ros.core.conventions import Status, regime_text, status_text
+from tyre_ros.core.errors import TyreRosError
 from tyre_ros.node.messages import PatchEncoder
 from tyre_ros.replay.engine import INPUT_COLUMNS, Replay, wrench_values
 
@@ -94,6 +96,13 @@ def write_csv(replay: Replay, out: str | Path) -> int:
                 if name not in extra and name not in FORCE_COLUMNS and name != 'status':
                     extra.append(name)
     header = ['t', 'wheel', 'segment', *INPUT_COLUMNS, 'status', *FORCE_COLUMNS, *extra]
+    try:
+        return _write_csv_rows(replay, out, header, extra)
+    except OSError as exc:
+        raise TyreRosError(f'cannot write {out}: {exc.strerror}') from None
+
+
+def _write_csv_rows(replay: Replay, out: str | Path, header: list[str], extra: list[str]) -> int:
     rows = 0
     with open(out, 'w', newline='', encoding='utf-8') as handle:
         writer = csv.writer(handle)

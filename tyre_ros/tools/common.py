@@ -1,13 +1,25 @@
-"""What the command-line tools share: building a model from files and options."""
+"""What the command-line tools share: building a model from files and options, checking
+output paths before the work, stopping on a signal, and reporting skipped bag data."""
 
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+import os
+import signal
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from types import FrameType, TracebackType
+from typing import Any, TextIO, TypeVar
 
 from tyre_ros.config import load_brush_params
-from tyre_ros.core.errors import TyreModelError
+from tyre_ros.core.errors import TyreModelError, TyreRosError
 from tyre_ros.core.models import MODEL_KINDS, TyreModel
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+SLEEP_SLICE_S = 0.05  #: longest sleep between two looks at a stop request
+T = TypeVar('T')
 
 
 def add_model_options(parser: argparse.ArgumentParser) -> None:
@@ -24,18 +36,144 @@ def add_model_options(parser: argparse.ArgumentParser) -> None:
                        help='property file for --model magic_formula')
 
 
+def add_strict_option(parser: argparse.ArgumentParser) -> None:
+    """``--strict``: any skipped (unreadable) part of the bag is an error (exit 1)."""
+    parser.add_argument('--strict', action='store_true',
+                        help='fail (exit 1) when any part of the bag is unreadable, instead '
+                             'of skipping it with a warning')
+
+
+def guarded_file(path: str | None, load: Callable[[], T]) -> T:
+    """``load()``, with the failures of a hostile text file as one-line ``TyreModelError``s
+    naming ``path`` (not UTF-8, nested beyond the parser's recursion limit)."""
+    try:
+        return load()
+    except UnicodeDecodeError as exc:
+        raise TyreModelError(f'not UTF-8 text (undecodable byte at offset {exc.start}); save '
+                             'it as UTF-8', source=path) from None
+    except RecursionError:
+        raise TyreModelError('nested too deeply to parse', source=path) from None
+
+
 def build_model(kind: str, params_file: str | None = None, overrides: Sequence[str] = (),
                 tir_file: str | None = None) -> TyreModel:
     """A validated ``TyreModel`` from the tools' options; errors name file, key and value."""
-    brush = load_brush_params(params_file, overrides)
+    brush = guarded_file(params_file, lambda: load_brush_params(params_file, overrides))
     tyre = None
     if kind == 'magic_formula':
         if not tir_file:
             raise TyreModelError('--model magic_formula needs --tir FILE.tir', key='--tir')
         from tyre_ros.core.tir import load_tir
-        tyre = load_tir(tir_file)
+        tyre = guarded_file(tir_file, lambda: load_tir(tir_file))
     return TyreModel(kind=kind, brush=brush, tyre=tyre)
 
 
 def model_from_args(args: argparse.Namespace) -> TyreModel:
     return build_model(args.model, args.params, args.overrides, args.tir)
+
+
+# -- output paths -------------------------------------------------------------------------
+def check_writable_file(path: str | os.PathLike[str], option: str) -> None:
+    """Fail now (``TyreRosError`` naming the option and path) when ``path`` cannot be written
+    as a file, rather than after the work. An existing file is left as it is; a file this
+    check creates is removed again."""
+    target = Path(path)
+    if target.is_dir():
+        raise TyreRosError(f'{option} {path}: is a directory')
+    existed = os.path.lexists(target)
+    if existed and not target.is_file():
+        return  # /dev/stdout, a FIFO: opened when written, not probed (a probe would block)
+    try:
+        with open(target, 'ab'):
+            pass
+    except OSError as exc:
+        raise TyreRosError(f'{option} {path}: cannot write: {exc.strerror}') from None
+    if not existed:
+        try:
+            target.unlink()
+        except OSError:
+            pass
+
+
+def check_writable_dir(path: str | os.PathLike[str], option: str) -> None:
+    """Fail now when the output directory ``path`` cannot be created and written (it must not
+    exist, or be an empty directory)."""
+    target = Path(path)
+    if target.exists() and (not target.is_dir() or any(target.iterdir())):
+        raise TyreRosError(f'{option} {path}: already exists and is not an empty directory')
+    parent = target if target.is_dir() else target.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    probe = parent / f'.tyre_ros_write_test_{os.getpid()}'
+    try:
+        probe.mkdir()
+        probe.rmdir()
+    except OSError as exc:
+        raise TyreRosError(f'{option} {path}: cannot write in {parent}: {exc.strerror}') from None
+
+
+# -- stopping on SIGINT/SIGTERM -----------------------------------------------------------
+class StopRequest:
+    """SIGINT/SIGTERM as a request to stop at the next convenient point (the pattern of
+    ``tyre_ros.node.main.StopRequest``): the handlers only note the signal; a second one
+    raises ``KeyboardInterrupt`` at once. Use as a context manager: the previous handlers
+    come back on exit. :meth:`sleep` sleeps in short slices and returns early on a stop, so
+    no wait (``play --rate 1e-9``) outlasts a signal."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> StopRequest:
+        for sig in STOP_SIGNALS:
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous.clear()
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        if self.signal is not None:
+            raise KeyboardInterrupt
+        self.signal = signum
+
+    @property
+    def requested(self) -> bool:
+        return self.signal is not None
+
+    @property
+    def name(self) -> str:
+        return signal.Signals(self.signal).name if self.signal is not None else ''
+
+    def sleep(self, seconds: float) -> bool:
+        """Sleep up to ``seconds``; False when a stop was requested (at once or meanwhile)."""
+        deadline = time.monotonic() + max(0.0, seconds)
+        while not self.requested:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return True
+            time.sleep(min(left, SLEEP_SLICE_S))
+        return False
+
+
+# -- reporting skipped bag data -----------------------------------------------------------
+def report_skips(bag: Any, tool: str, strict: bool, err: TextIO | None = None) -> int:
+    """What ``bag`` skipped, on stderr: one warning line with the totals and one line per
+    skipped part; with ``strict`` a single error line instead. Returns the exit status the
+    tool should give for it: 1 when ``strict`` and anything was skipped, else 0."""
+    err = err or sys.stderr
+    summary = bag.skip_summary()
+    if not summary:
+        return 0
+    if strict:
+        first = bag.skips[0]
+        print(f'tyre-ros {tool}: error: --strict: skipped {summary}; first: {first.text()}',
+              file=err)
+        return 1
+    print(f'tyre-ros {tool}: warning: skipped {summary}', file=err)
+    for item in bag.skips:
+        print(f'  skipped: {item.text()}', file=err)
+    return 0

@@ -14,7 +14,7 @@ import numpy.typing as npt
 
 from tyre_ros.core.conventions import SIGN_CONVENTION_TEXT, Status, regime_text, status_text
 from tyre_ros.core.errors import TyreRosError
-from tyre_ros.tools.common import add_model_options, model_from_args
+from tyre_ros.tools.common import add_model_options, check_writable_file, model_from_args
 
 REQUIRED = ('vx', 'slip', 'alpha', 'fz')
 OPTIONAL = ('camber', 'pressure')
@@ -71,6 +71,8 @@ def read_inputs(path: str) -> tuple[dict[str, npt.NDArray[np.float64]], list[str
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.output != '-':
+        check_writable_file(args.output, '--output')  # before the work, not after
     model = model_from_args(args)
     inputs, present, problems = read_inputs(args.input)
     result = model.evaluate(vx=inputs['vx'], slip=inputs['slip'], alpha=inputs['alpha'],
@@ -80,8 +82,11 @@ def run(args: argparse.Namespace) -> int:
     out_names = [n for n in columns if n not in present and n != 'status']
     status = columns['status']
     reasons: Counter[str] = Counter()
-    out = sys.stdout if args.output == '-' else open(args.output, 'w', newline='',
-                                                     encoding='utf-8')
+    try:
+        out = sys.stdout if args.output == '-' else open(args.output, 'w', newline='',
+                                                         encoding='utf-8')
+    except OSError as exc:
+        raise TyreRosError(f'--output {args.output}: cannot write: {exc.strerror}') from None
     try:
         writer = csv.writer(out)
         writer.writerow(present + out_names + ['status'])

@@ -20,7 +20,8 @@ from tyre_ros.replay.engine import Replay, run_replay
 from tyre_ros.replay.inputs import resolve
 from tyre_ros.replay.output import write_bag, write_csv
 from tyre_ros.replay.vehicle import add_vehicle_options, replay_from_args, wants_vehicle
-from tyre_ros.tools.common import add_model_options
+from tyre_ros.tools.common import (add_model_options, add_strict_option, check_writable_dir,
+                                   check_writable_file, guarded_file, report_skips)
 from tyre_ros.tools.progress import Progress
 
 EPILOG = '''\
@@ -64,6 +65,7 @@ def register(sub: Any) -> None:
                              'what the node computes)')
     parser.add_argument('--compare', action='store_true',
                         help='compare with the wrenches recorded in the bag and report')
+    add_strict_option(parser)
     add_vehicle_options(parser)
     parser.set_defaults(func=run)
 
@@ -78,8 +80,8 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, Any]:
     """The node parameters the options set explicitly (validated by the model builder)."""
     out: dict[str, Any] = {}
     if args.params:
-        out.update(_brush(brush_mapping(read_yaml(args.params), source=args.params),
-                          args.params))
+        document = guarded_file(args.params, lambda: read_yaml(args.params))
+        out.update(_brush(brush_mapping(document, source=args.params), args.params))
     out.update(_brush(parse_overrides(args.overrides), '--set'))
     if args.model:
         out['model'] = args.model
@@ -96,6 +98,9 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     overrides = overrides_from_args(args)
+    check_writable_dir(args.out, '--out')  # now, not after the whole replay
+    if args.csv:
+        check_writable_file(args.csv, '--csv')
     with open_bag(args.bag) as bag:
         for warning in bag.warnings:
             print(f'tyre-ros replay: warning: {warning}', file=sys.stderr)
@@ -110,6 +115,9 @@ def run(args: argparse.Namespace) -> int:
                                 use_recorded=not args.ignore_recorded_params,
                                 exact=not args.fast, progress=progress)
         progress.done()
+        if report_skips(bag, 'replay', args.strict):
+            return 1  # --strict: part of the bag was unreadable; nothing written
+        skipped = bag.skip_summary()
         report = compare_with_recorded(bag, replay) if args.compare else None
     counts = write_bag(replay, args.out)
     print(f'tyre-ros replay: {replay.samples} wheel samples from {args.bag} '
@@ -119,6 +127,8 @@ def run(args: argparse.Namespace) -> int:
         print(f'  {note}', file=sys.stderr)
     for topic, count in sorted(counts.items()):
         print(f'  {topic}: {count}', file=sys.stderr)
+    if skipped:
+        print(f'  warning: input incomplete: skipped {skipped}', file=sys.stderr)
     if args.csv:
         rows = write_csv(replay, args.csv)
         print(f'  {rows} rows -> {args.csv}', file=sys.stderr)
