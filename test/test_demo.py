@@ -1,13 +1,15 @@
 """``tyre-ros demo`` end to end: a real tyre_node process, a live change, offline replay.
 
 The demo exits 0 only if the replay reproduces the recorded and the live wrenches bit for
-bit; these tests run it as a user would (its own process, bounded by a timeout) and check
+bit (a steady run with a live friction change, then a steering step under ``dynamics:
+relaxation``); these tests run it as a user would (its own process, bounded by a timeout) and check
 what it leaves behind.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -21,7 +23,7 @@ from tyre_ros.bag import open_bag  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
-PLOTS = ('forces_vs_time.png', 'forces_vs_slip.png', 'contact_patch.png')
+PLOTS = ('forces_vs_time.png', 'forces_vs_slip.png', 'contact_patch.png', 'dynamics_step.png')
 
 
 def run_demo(out: Path, *extra: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
@@ -56,11 +58,23 @@ def check_run(out: Path, proc: subprocess.CompletedProcess) -> None:
         assert not bag.truncated
         wrench = bag.topics['/demo/fl/wrench'].message_count
         assert wrench > 100                                 # 2 s at 100 Hz, less discovery
-        assert bag.topics['/parameter_events'].message_count == 2  # snapshot + live change
+        # snapshot, the live friction change, the live switch to dynamics: relaxation
+        assert bag.topics['/parameter_events'].message_count == 3
     with open_bag(out / 'replay') as replay:
         assert replay.topics['/demo/fl/wrench'].message_count == wrench
         assert set(replay.topics) >= {f'/demo/{w}/wrench' for w in ('fl', 'fr', 'rl', 'rr')}
-    assert '2 parameter segment(s)' in proc.stdout, detail
+    assert '3 parameter segment(s)' in proc.stdout, detail
+    # the steering step under relaxation. The brush sigma_y falls from its zero-slip value
+    # as alpha' grows, so tan(alpha') passes 63.2 % of its step between one final and one
+    # initial sigma_y of travel; Fy, concave in alpha', passes it no later.
+    lines = [ln for ln in proc.stdout.splitlines() if 'steering step, ' in ln]
+    assert len(lines) == 2, detail
+    for line in lines:
+        numbers = re.findall(r'(\d+\.\d+) m', line.replace(' -> ', ' m -> '))
+        sigma_0, sigma_end, x_alpha, x_fy = map(float, numbers)
+        step = 4.0 / 100.0  # m travelled per tick: the linear interpolation's resolution
+        assert sigma_end - step < x_alpha < sigma_0 + step, line
+        assert 0.0 < x_fy <= x_alpha + step, line
 
 
 def test_demo_without_plots(tmp_path: Path) -> None:

@@ -69,15 +69,17 @@ class DemoDriver(Node):
             msg.data = float(states[wheel][name][i])
             pub.publish(msg)
 
-    def change_parameters(self, values: dict[str, float], timeout: float = 10.0) -> list[Any]:
+    def change_parameters(self, values: dict[str, float | str],
+                          timeout: float = 10.0) -> list[Any]:
         future = self.params.set_parameters_atomically(
-            [Parameter(k, value=float(v)) for k, v in values.items()])
+            [Parameter(k, value=v if isinstance(v, str) else float(v))
+             for k, v in values.items()])
         rclpy.spin_until_future_complete(self, future, timeout_sec=timeout)
         if not future.done():
             raise RuntimeError('tyre_node did not answer the parameter change')
         return [future.result().result]
 
-    def drive(self, manoeuvre: Manoeuvre, change_at: float, change: dict[str, float],
+    def drive(self, manoeuvre: Manoeuvre, change_at: float, change: dict[str, float | str],
               log: Any = print) -> float:
         """Publish every tick at the manoeuvre's rate; returns the time of the change."""
         t = manoeuvre.t

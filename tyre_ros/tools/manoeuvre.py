@@ -73,3 +73,23 @@ def braking_in_a_turn(duration: float = 6.0, rate_hz: float = 100.0,
     return Manoeuvre(t=t, states=states,
                      description='braking at up to 4.5 m/s^2 in a 120 m left-hand bend '
                                  'from 25 m/s; front-left over-brakes at 3.6-5.2 s')
+
+
+def steering_step(duration: float = 1.0, rate_hz: float = 100.0, speed: float = 4.0,
+                  step_at: float = 0.2, alpha: float = 0.03,
+                  vehicle: Vehicle | None = None) -> Manoeuvre:
+    """A steering step at constant low speed, no braking: every wheel's slip angle jumps
+    from 0 to ``alpha`` at ``step_at`` (static loads). At low speed the relaxation length
+    is travelled slowly, so the lag of ``dynamics: relaxation`` is many ticks long."""
+    v = vehicle or Vehicle()
+    t = np.arange(0.0, duration, 1.0 / rate_hz)
+    wheelbase = v.cg_to_front + v.cg_to_rear
+    static = {'f': v.mass * GRAVITY * v.cg_to_rear / wheelbase / 2,
+              'r': v.mass * GRAVITY * v.cg_to_front / wheelbase / 2}
+    step = np.where(t >= step_at, alpha, 0.0)
+    states = {wheel: {'speed': np.full(t.size, speed), 'slip': np.zeros(t.size),
+                      'alpha': step.copy(), 'fz': np.full(t.size, static[wheel[0]])}
+              for wheel in WHEELS}
+    return Manoeuvre(t=t, states=states,
+                     description=f'steering step at {speed:g} m/s: slip angle 0 -> '
+                                 f'{alpha:g} rad at t = {step_at:g} s')

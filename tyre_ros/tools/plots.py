@@ -119,3 +119,61 @@ def _save(fig: plt.Figure, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+@dataclass(frozen=True)
+class StepLag:
+    """One wheel's steering step under ``dynamics: relaxation``: time [s] and travelled
+    distance [m] from the step, the node's (transient) and the steady Fy [N], the slip
+    angle and the transient one [rad], and the relaxation length at the step [m]."""
+
+    t: FloatArray
+    x: FloatArray
+    fy: FloatArray
+    fy_steady: FloatArray
+    alpha: FloatArray
+    alpha_transient: FloatArray
+    sigma_y: float        #: at the step (zero slip angle: the largest)
+    sigma_y_end: float    #: at the end of the run
+    x_63: float  #: travelled distance at which fy reached 63.2 % of its step (nan: never)
+    x_63_alpha: float  #: the same for tan(alpha')
+
+
+def dynamics_step(path: Path, wheels: Mapping[str, StepLag]) -> Path:
+    """Steady against transient Fy over time, and alpha' over travelled distance, with the
+    distance at 63.2 % (one relaxation length) marked."""
+    fig, (ax_f, ax_a) = plt.subplots(2, 1, figsize=(10, 7.5))
+    for k, (wheel, s) in enumerate(wheels.items()):
+        color = f'C{k}'
+        # 'pre': the new input is held over the interval before the sample that brings it
+        ax_f.step(s.t * 1e3, s.fy_steady, where='pre', color=color, ls='--', lw=1.0,
+                  label=f'{wheel} steady (dynamics: steady)')
+        ax_f.plot(s.t * 1e3, s.fy, color=color, lw=1.8, marker='.', ms=4,
+                  label=f'{wheel} transient (node, dynamics: relaxation)')
+        level = s.fy_steady[0] + (1.0 - np.exp(-1.0)) * (s.fy_steady[-1] - s.fy_steady[0])
+        ax_f.axhline(level, color=color, ls=':', lw=0.8)
+        if np.isfinite(s.x_63):
+            t_63 = float(np.interp(s.x_63, s.x, s.t))
+            ax_f.plot([t_63 * 1e3], [level], marker='o', color=color, mfc='none', ms=9)
+            ax_f.annotate(f'63.2 % after {s.x_63:.3f} m (σy {s.sigma_y:.3f} m)',
+                          (t_63 * 1e3, level), xytext=(8, 6 - 14 * k),
+                          textcoords='offset points', fontsize=8, color=color)
+        ax_a.step(s.x, np.degrees(s.alpha), where='pre', color=color, ls='--', lw=1.0,
+                  label=f'{wheel} α (input)')
+        ax_a.plot(s.x, np.degrees(s.alpha_transient), color=color, lw=1.8, marker='.',
+                  ms=4, label=f"{wheel} α' (transient)")
+        ax_a.axvline(s.sigma_y, color=color, ls=':', lw=1.0)
+        ax_a.annotate(f'x = σy at the step = {s.sigma_y:.3f} m', (s.sigma_y, 0.05 + 0.1 * k),
+                      xycoords=('data', 'axes fraction'), xytext=(4, 0),
+                      textcoords='offset points', fontsize=8, color=color)
+    ax_f.set_xlabel('time from the step [ms]')
+    ax_f.set_ylabel('Fy [N]')
+    ax_f.set_title('Steering step: the side force builds up over the relaxation length')
+    ax_a.set_xlabel('distance travelled from the step [m]')
+    ax_a.set_ylabel('slip angle [deg]')
+    ax_a.set_title("Transient slip angle α' (σy falls as the patch starts to slide, so 63.2 % "
+                   'comes before one σy of the step)', fontsize=10)
+    for ax in (ax_f, ax_a):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    return _save(fig, path)
