@@ -15,3 +15,10 @@ __all__ = [
 ]
 from .magic_formula import MFResult as MFResult, evaluate_mf as evaluate_mf  # noqa: E402
 from .tir import TirTyre as TirTyre, load_tir as load_tir, parse_tir as parse_tir  # noqa: E402
+from .transient import (  # noqa: E402
+    TransientResult as TransientResult,
+    TransientState as TransientState,
+    TransientStatus as TransientStatus,
+    relaxation_lengths as relaxation_lengths,
+    step_transient as step_transient,
+)
