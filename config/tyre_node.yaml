@@ -6,6 +6,7 @@
   ros__parameters:
     wheels: [fl, fr, rl, rr]
     model: brush                 # brush | magic_formula
+    dynamics: steady             # steady | relaxation (tyre relaxation lengths; live)
     publish_on: all_inputs       # all_inputs | any_input | timer
     rate_hz: 100.0               # used when publish_on is timer
     input_timeout: 0.5           # s; older inputs are stale
