@@ -20,9 +20,11 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip('rclpy')
+from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
+from test_node_support import WHEELS, NodeProcess, Tester, inputs_for, kv  # noqa: E402
 
 from tyre_ros.bag import BagError, BagWriter, FieldExtractor, open_bag  # noqa: E402
 
@@ -212,3 +214,103 @@ def test_a_real_full_disk_leaves_a_valid_mcap(small_tmpfs: Path) -> None:
     assert (bag / 'metadata.yaml').exists()  # the held-back space was enough for it too
     with open_bag(bag) as b:
         assert not b.truncated and b.message_count == len(values)
+
+
+# -- the node: the forces go on --------------------------------------------------------------
+
+NODE_NS = '/test_rec_faults'
+
+
+def recording_status(tester: Tester) -> DiagnosticStatus | None:
+    """The latest ``tyre_node: recording`` status received on /diagnostics."""
+    found = [s for arr in tester.diagnostics for s in arr.status
+             if s.name == 'tyre_node: recording']
+    return found[-1] if found else None
+
+
+def stream_until_recording_fails(tester: Tester, wheels: tuple[str, ...],
+                                 timeout: float = 60.0) -> DiagnosticStatus:
+    """Send ticks on every wheel until /diagnostics says the recording failed."""
+    t = tester
+    deadline = time.monotonic() + timeout
+    tick = 0
+    while True:
+        status = recording_status(t)
+        if status is not None and status.level == DiagnosticStatus.ERROR:
+            return status
+        assert time.monotonic() < deadline, f'recording never failed: {status}'
+        for i, wheel in enumerate(wheels):
+            t.send(wheel, inputs_for(tick % 20, i))
+        t.executor.spin_once(timeout_sec=0.002)
+        tick += 1
+
+
+def every_tick_still_answered(tester: Tester, wheels: tuple[str, ...], ticks: int = 20) -> None:
+    t = tester
+    for tick in range(ticks):
+        n = {w: len(t.wrenches[w]) for w in wheels}
+        for i, wheel in enumerate(wheels):
+            t.send(wheel, inputs_for(tick, i))
+        assert t.spin_until(lambda n=n: all(
+            len(t.wrenches[w]) > n[w] for w in wheels)), f'tick {tick} not answered'
+
+
+def start_recording_node(workdir: Path, bag: Path, wheels: tuple[str, ...]
+                         ) -> tuple[NodeProcess, Tester]:
+    proc = NodeProcess(workdir, NODE_NS, extra=('-p', f'record.path:={bag}',
+                                                '-p', 'qos.reliability:=reliable'))
+    tester = Tester()
+    try:
+        tester.publishers(NODE_NS, wheels)
+        tester.listen(NODE_NS, wheels, diagnostics=True)
+        tester.wait_discovery()
+        tester.warm_up(wheels)
+    except BaseException:
+        tester.close()
+        proc.kill()
+        raise
+    return proc, tester
+
+
+def stop_node(proc: NodeProcess) -> str:
+    rc = proc.stop()
+    err = proc.stderr()
+    assert rc == 0 and 'Traceback' not in err, err
+    return str(err)
+
+
+def test_node_goes_on_when_its_recording_disk_fills(small_tmpfs: Path, tmp_path: Path) -> None:
+    bag = small_tmpfs / 'run'
+    proc, t = start_recording_node(tmp_path, bag, WHEELS)
+    try:
+        status = stream_until_recording_fails(t, WHEELS)
+        values = kv(status)
+        assert str(bag) in status.message and 'No space left' in status.message
+        assert values['path'] == str(bag) and 'No space left' in values['reason']
+        assert values['state'] == 'stopped'
+        every_tick_still_answered(t, WHEELS)
+    finally:
+        t.close()
+        err = stop_node(proc)
+    assert err.count('recording stopped') == 1, err  # logged once, as an error
+    with open_bag(bag) as b:
+        assert not b.truncated and b.message_count > 100
+        wrenches = b.topics[f'{NODE_NS}/fl/wrench'].message_count
+        assert wrenches > 10
+    assert mcap_count(bag / 'run_0.mcap') == b.message_count
+
+
+def test_node_goes_on_when_its_recording_directory_is_removed(tmp_path: Path) -> None:
+    wheels = ('fl', 'fr')
+    bag = tmp_path / 'run'
+    proc, t = start_recording_node(tmp_path, bag, wheels)
+    try:
+        every_tick_still_answered(t, wheels, 5)
+        shutil.rmtree(bag)
+        status = stream_until_recording_fails(t, wheels, 30.0)
+        assert 'removed' in kv(status)['reason']
+        every_tick_still_answered(t, wheels)
+    finally:
+        t.close()
+        err = stop_node(proc)
+    assert 'removed' in err
