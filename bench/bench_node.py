@@ -15,6 +15,10 @@ the same harness: the floor of DDS, rclpy and this machine.
     .venv/bin/python bench/bench_node.py                       # both executors
     .venv/bin/python bench/bench_node.py --executor events --rates 500 1000 --duration 5
     .venv/bin/python bench/bench_node.py --executor baseline --rates 500 --repeat 3
+    .venv/bin/python bench/bench_node.py --executor events --rates 500 --dynamics both
+
+``--dynamics both`` runs the node with ``dynamics: steady`` and then with ``dynamics:
+relaxation`` (the tyre relaxation lengths, issue 8) in the same run, rate by rate.
 """
 
 from __future__ import annotations
@@ -132,13 +136,15 @@ NODE_PREFIX: list[str] = []
 
 
 def run_executor(executor: str, rates: list[float], duration: float,
-                 patch_decimation: int | None = None) -> list[dict[str, float]]:
+                 patch_decimation: int | None = None,
+                 dynamics: str | None = None) -> list[dict[str, float]]:
     import rclpy
     from geometry_msgs.msg import WrenchStamped
     from rclpy.experimental import EventsExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    ns = f'/bench_{executor}'
+    ns = f'/bench_{executor}' + (f'_{dynamics}' if dynamics else '')
+    label = executor + (f'/{dynamics}' if dynamics else '')
     env = _env()  # before rclpy.init below
     if executor == 'baseline':
         cmd = [sys.executable, str(REPO / 'bench' / 'echo_node.py'), '--ros-args']
@@ -147,6 +153,8 @@ def run_executor(executor: str, rates: list[float], duration: float,
                '--ros-args', '--params-file', str(PARAMS)]
         if patch_decimation is not None:
             cmd += ['-p', f'patch_decimation:={patch_decimation}']
+        if dynamics is not None:
+            cmd += ['-p', f'dynamics:={dynamics}']
     node_proc = subprocess.Popen([*NODE_PREFIX, *cmd, '-r', f'__ns:={ns}'], env=env,
                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     rclpy.init()
@@ -227,7 +235,7 @@ def run_executor(executor: str, rates: list[float], duration: float,
                          'sender_late': stalls, 'sender_late_max_ms': max(late_ms),
                          'stamp_p50_ms': s50, 'stamp_p99_ms': s99})
             r = rows[-1]
-            print(f'  {executor:15s} {rate:7.0f} Hz (sent {achieved:7.1f}/s) ticks {len(sent):6d} '
+            print(f'  {label:15s} {rate:7.0f} Hz (sent {achieved:7.1f}/s) ticks {len(sent):6d} '
                   f'lost {lost:6d}  p50 {p50:6.3f} ms  p99 {p99:7.3f} ms  node CPU '
                   f'{r["cpu"]:5.1f} %  (first lost tick {first_lost}; publisher > 1 ms late '
                   f'{stalls} ticks, at most {max(late_ms):.1f} ms; stamp to receipt p50 '
@@ -259,6 +267,9 @@ def main() -> None:
     parser.add_argument('--duration', type=float, default=4.0, help='s per rate')
     parser.add_argument('--patch-decimation', type=int, default=None,
                         help='override patch_decimation (shipped file: 1)')
+    parser.add_argument('--dynamics', choices=['steady', 'relaxation', 'both'], default=None,
+                        help='tyre dynamics of the node (shipped file: steady); both: '
+                             'steady, then relaxation, for each executor')
     parser.add_argument('--ns', default='')
     parser.add_argument('--rate', type=float, default=500.0)
     parser.add_argument('--out', default='')
@@ -275,13 +286,17 @@ def main() -> None:
     executors = ['events', 'single_threaded'] if args.executor == 'both' else [args.executor]
     print(f'tyre_node benchmark: 4 wheels x 4 Float64 inputs per tick, {args.duration:g} s per '
           f'rate, {os.cpu_count()} cores')
-    for executor in executors:
-        runs = [run_executor(executor, args.rates, args.duration, args.patch_decimation)
+    dynamics_modes: list[str | None] = (
+        ['steady', 'relaxation'] if args.dynamics == 'both' else [args.dynamics])
+    for executor, dynamics in [(e, d) for e in executors for d in dynamics_modes]:
+        label = executor + (f'/{dynamics}' if dynamics else '')
+        runs = [run_executor(executor, args.rates, args.duration, args.patch_decimation,
+                             dynamics if executor != 'baseline' else None)
                 for _ in range(args.repeat)]
         for rows in runs:
             clean = [r['rate'] for r in rows if r['lost'] == 0]
             best = max(clean) if clean else None
-            print(f'  -> {executor}: highest rate with no lost tick: '
+            print(f'  -> {label}: highest rate with no lost tick: '
                   f'{best if best is not None else "none"} Hz', flush=True)
         if args.repeat > 1:
             for i, rate in enumerate(args.rates):
@@ -290,7 +305,7 @@ def main() -> None:
                        for k in ('lost', 'p50_ms', 'p99_ms', 'cpu', 'sender_late',
                                  'stamp_p50_ms', 'stamp_p99_ms')}
                 spread = [r['p99_ms'] for r in same]
-                print(f'  == {executor} {rate:7.0f} Hz over {len(same)} runs: median lost '
+                print(f'  == {label} {rate:7.0f} Hz over {len(same)} runs: median lost '
                       f'{med["lost"]:g}, runs with loss {sum(r["lost"] > 0 for r in same)}, '
                       f'median p50 {med["p50_ms"]:.3f} ms, median p99 {med["p99_ms"]:.3f} ms '
                       f'(min {min(spread):.3f}, max {max(spread):.3f}), median CPU '

@@ -54,7 +54,7 @@ class WheelState:
     sigma_x: float = _NAN
     sigma_y: float = _NAN
     alpha_transient: float = _NAN
-    last_step: str = ''         #: ``transient_status_text`` of the last valid step
+    last_step: int = -1         #: ``TransientStatus`` of the last valid step (-1: none)
 
 
 class WheelDynamics:
@@ -121,8 +121,7 @@ class WheelDynamics:
         if self._mode == 'steady':
             return model.evaluate(vx=vx, slip=slip, alpha=alpha, fz=fz, camber=camber,
                                   path=path)
-        from .transient import TransientState, step_transient
-
+        transient = _transient()
         wheels = self.wheels
         timeout_ns = self._timeout_ns
         n = len(samples)
@@ -147,30 +146,36 @@ class WheelDynamics:
             if not w.started:
                 starts.append(i)
         if starts:
-            steady = TransientState.steady([slip[i] for i in starts],
-                                           [alpha[i] for i in starts])
+            steady = transient.TransientState.steady([slip[i] for i in starts],
+                                                     [alpha[i] for i in starts])
             for i, k, t in zip(starts, steady.slip.tolist(), steady.tan_alpha.tolist(),
                                strict=True):
                 slip0[i] = k
                 tan0[i] = t
-        state_in = TransientState(slip=np.array(slip0), tan_alpha=np.array(tan0))
-        result, state = step_transient(model, state_in, dt=dt, vx=vx, slip=slip, alpha=alpha,
-                                       fz=fz, camber=camber, path=path)
-        status = np.asarray(result.status).tolist()
-        new_slip = np.asarray(state.slip).tolist()
-        new_tan = np.asarray(state.tan_alpha).tolist()
-        started = set(starts)
+        state_in = transient.TransientState(slip=np.array(slip0), tan_alpha=np.array(tan0))
+        result, state = transient.step_transient(model, state_in, dt=dt, vx=vx, slip=slip,
+                                                 alpha=alpha, fz=fz, camber=camber, path=path)
+        status = result.status.tolist()
+        new_slip = state.slip.tolist()
+        new_tan = state.tan_alpha.tolist()
+        sigma_x = result.sigma_x.tolist()
+        sigma_y = result.sigma_y.tolist()
+        alpha_t = result.alpha_transient.tolist()
+        codes = result.transient_status.tolist()
         for i, s in enumerate(samples):
             if status[i]:
                 continue
             w = wheels[s.wheel]
-            if i in started:
+            if not w.started:
                 w.steady_starts += 1
-            w.started = True
+                w.started = True
             w.last_t_ns = s.t_ns
             w.slip = new_slip[i]
             w.tan_alpha = new_tan[i]
-        _remember(result, samples, status, wheels)
+            w.sigma_x = sigma_x[i]
+            w.sigma_y = sigma_y[i]
+            w.alpha_transient = alpha_t[i]
+            w.last_step = codes[i]
         out: ModelResult = result
         return out
 
@@ -183,7 +188,8 @@ class WheelDynamics:
             ('alpha transient [rad]', repr(w.alpha_transient) if w.started else 'nan'),
             ('sigma_x [m]', repr(w.sigma_x)),
             ('sigma_y [m]', repr(w.sigma_y)),
-            ('dynamics last step', w.last_step),
+            ('dynamics last step', (_transient().transient_status_text(w.last_step)
+                                    if w.last_step >= 0 else '')),
             ('dynamics starts from steady', str(w.steady_starts)),
             ('dynamics gaps > input_timeout', str(w.gaps)),
             ('dynamics time backwards', str(w.time_backwards)),
@@ -191,19 +197,13 @@ class WheelDynamics:
         ]
 
 
-def _remember(result: Any, samples: Sequence[Sample], status: list[int],
-              wheels: dict[str, WheelState]) -> None:
-    """Keep the last sigma and alpha' of each valid sample for the diagnostics."""
-    from .transient import transient_status_text
-    sigma_x = np.asarray(result.sigma_x).tolist()
-    sigma_y = np.asarray(result.sigma_y).tolist()
-    alpha_t = np.asarray(result.alpha_transient).tolist()
-    codes = np.asarray(result.transient_status).tolist()
-    for i, s in enumerate(samples):
-        if not status[i]:
-            w = wheels[s.wheel]
-            w.sigma_x = float(sigma_x[i])
-            w.sigma_y = float(sigma_y[i])
-            w.alpha_transient = float(alpha_t[i])
-            w.last_step = transient_status_text(codes[i])
 
+_TRANSIENT: list[Any] = []
+
+
+def _transient() -> Any:
+    """``core.transient``, imported on first use (once; the steady path never needs it)."""
+    if not _TRANSIENT:
+        from . import transient
+        _TRANSIENT.append(transient)
+    return _TRANSIENT[0]
