@@ -48,6 +48,9 @@ OP_METADATA_INDEX = 0x0D
 #: record kinds that may stand in the data section (anything else there is corruption)
 DATA_OPCODES = frozenset({OP_HEADER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK,
                           OP_MESSAGE_INDEX, OP_ATTACHMENT, OP_METADATA, OP_DATA_END, OP_FOOTER})
+#: records of the summary section (chunk, attachment and metadata indexes, statistics,
+#: summary offsets): skipped by a scan of a file whose footer is damaged
+SUMMARY_OPCODES = frozenset({OP_CHUNK_INDEX, 0x0A, OP_STATISTICS, OP_METADATA_INDEX, 0x0E})
 RECORD_PREFIX = 9  #: opcode (1) + length (8)
 FOOTER_SIZE = RECORD_PREFIX + 20
 CHUNK_FIXED = 8 + 8 + 8 + 4 + 4 + 8  #: chunk body without compression name and records
@@ -112,7 +115,7 @@ class Skip:
                  else f'row {self.offset} ({self.length} row(s))')
         lost = ('an unknown number of messages' if self.messages is None
                 else f'{self.messages} message(s)')
-        topics = ', '.join(t if n is None else f'{t} {n}' for t, n in sorted(self.topics.items()))
+        topics = ', '.join(t if n is None else f'{t}: {n}' for t, n in sorted(self.topics.items()))
         return (f'{self.file}: {where}: {self.reason}; skipped {lost}'
                 + (f' ({topics})' if topics else ''))
 
@@ -539,8 +542,9 @@ def _scan(mf: _McapFile, fh: BinaryIO, size: int) -> None:
                 mf.truncated = True
                 mf.warnings.append(f'file ends at offset {size} without a footer (truncated); '
                                    f'read everything up to offset {pos}')
-                if pos < size:
-                    skip(pos, size - pos, 'incomplete record at the end of the file')
+                skip(pos, size - pos, 'incomplete record at the end of the file' if pos < size
+                     else 'the file ends here without a footer (truncated): whatever was '
+                     'recorded after this point is not in it')
                 break
             prefix = _read_at(fh, size, pos, RECORD_PREFIX)
             opcode = prefix[0]
@@ -580,11 +584,17 @@ def _scan(mf: _McapFile, fh: BinaryIO, size: int) -> None:
                 pos = end
                 continue
             pending = None
-            if opcode in (OP_DATA_END, OP_ATTACHMENT) or (opcode == OP_HEADER
-                                                          and pos == len(MCAP_MAGIC)):
+            if opcode == OP_DATA_END:  # the summary follows: the data section is complete
+                if not mf.warnings:
+                    mf.warnings.append(f'{where}: no usable summary after the data section '
+                                       f'(cut or damaged after offset {pos}); every message '
+                                       'was read from the data section')
+                break
+            if opcode in SUMMARY_OPCODES or opcode == OP_ATTACHMENT or (
+                    opcode == OP_HEADER and pos == len(MCAP_MAGIC)):
                 pos = end
                 continue
-            if opcode not in DATA_OPCODES:
+            if opcode not in DATA_OPCODES:  # nor a summary record: a damaged opcode
                 pending = skip(pos, end - pos, f'unknown record 0x{opcode:02x} (corrupt)')
                 pos = end
                 continue
@@ -1003,7 +1013,8 @@ class Bag:
         self.start_time_ns = min(starts) if starts else None
         self.end_time_ns = max(ends) if ends else None
         self.message_count = sum(t.message_count for t in self.topics.values())
-        if self.metadata is None and self.path.is_dir():
+        if self.metadata is None and self.path.is_dir() \
+                and not os.path.lexists(self.path / METADATA_FILENAME):
             self.warnings.append(f'{self.path}: no {METADATA_FILENAME} (recording not '
                                  'closed?); listing from the MCAP file')
         self.disagreements = list(self._notes)
@@ -1049,7 +1060,7 @@ class Bag:
 
     def skip_summary(self) -> str:
         """One line: how many messages were skipped, in how many places, of which topics
-        ('48 message(s) in 1 damaged part(s) of the bag (/a 24, /b 24)'); '' when none."""
+        ('48 message(s) in 1 damaged part(s) of the bag (/a: 24, /b: 24)'); '' when none."""
         skips = self.skips
         if not skips:
             return ''
@@ -1061,7 +1072,7 @@ class Bag:
                 old = topics.get(name, 0)
                 topics[name] = None if n is None or old is None else old + n
         lost = f'{known} message(s)' + (' and an unknown number' if unknown else '')
-        listing = ', '.join(t if n is None else f'{t} {n}' for t, n in sorted(topics.items()))
+        listing = ', '.join(t if n is None else f'{t}: {n}' for t, n in sorted(topics.items()))
         return (f'{lost} in {len(skips)} damaged part(s) of the bag'
                 + (f' ({listing})' if listing else ''))
 
