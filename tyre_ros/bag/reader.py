@@ -988,6 +988,7 @@ class Bag:
         self.end_time_ns: int | None = None
         self.message_count = 0
         self._mcaps: list[tuple[_McapFile, BinaryIO | sqlite3.Connection]] = []
+        self._closed_skips: list[Skip] = []
         try:
             for file in files:
                 self._mcaps.append(_load_file(file))
@@ -1038,6 +1039,8 @@ class Bag:
     @property
     def skips(self) -> list[Skip]:
         """Everything found unreadable so far (by opening, :meth:`verify` or iterating)."""
+        if not self._mcaps:
+            return list(self._closed_skips)
         out: list[Skip] = []
         for mf, _ in self._mcaps:
             for item in mf.skips:
@@ -1145,6 +1148,8 @@ class Bag:
             yield BagMessage(topic, msg_type, log_time, data, pub_time)
 
     def close(self) -> None:
+        if self._mcaps:
+            self._closed_skips = self.skips  # still answered once the files are closed
         for _, fh in self._mcaps:
             fh.close()
         self._mcaps = []
