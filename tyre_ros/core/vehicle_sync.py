@@ -21,9 +21,12 @@ state), so a consumer can align forces with its own data; on ``timer`` the tick 
 
 Staleness, per input (seconds; ``0`` = never stale, for values published once or latched):
 odometry or an IMU older than its timeout withholds the whole computation; a stale joint
-withholds only its wheel. A configured joint never received leaves its wheel's value NaN
-(the model reports that sample invalid) and is named in ``problems``; the other wheels are
-unaffected. Without any IMU message the accelerations are 0.
+withholds only its wheel (all of them stale: nothing is computed and the odometry stays
+refreshed for the next joint-state message). A configured joint never received is waited
+for during the joint-state timeout after the first joint-state message (so that a stack
+publishing its steer and spin joints in separate messages starts cleanly); after that its
+wheel's value is NaN (the kinematics report that wheel invalid), ``missing_joints`` names
+it, and the other wheels are unaffected. Without any IMU message the accelerations are 0.
 """
 
 from __future__ import annotations
@@ -127,6 +130,7 @@ class VehicleSync:
         self._imu = (0.0, 0.0)
         self._imu_t = _NEVER
         self._joint_messages = 0
+        self._first_joint_t = _NEVER
 
     # --- configuration --------------------------------------------------------------------
 
@@ -196,6 +200,8 @@ class VehicleSync:
                 used = True
         if not used:
             return None
+        if not self._joint_messages:
+            self._first_joint_t = t_ns
         self._joint_messages += 1
         return self._decide(stamp_ns, t_ns)
 
@@ -255,6 +261,9 @@ class VehicleSync:
         policy = self.policy
         if policy == 'timer' or self._odom_seq == _NEVER or not self._joint_messages:
             return None
+        if t_ns - self._first_joint_t <= self._timeout_ns['joint_states'] and any(
+                j.seq == _NEVER for j in [*self._spin.values(), *self._steer.values()]):
+            return None   # a joint not yet received: waited for (module docstring)
         if policy == 'all_inputs':
             last = self._last_output_seq
             if self._odom_seq <= last:
@@ -271,24 +280,31 @@ class VehicleSync:
                 self._imu_t != _NEVER and self._is_stale('imu', self._imu_t, t_ns)):
             self.withheld_stale += 1
             return None
-        self._last_output_seq = self._seq
-        self.outputs += 1
         spin, steer = self._spin, self._steer
         speeds = []
         steers = []
         active = []
+        usable = False     # a wheel whose joints are all received and fresh
         for wheel_joint, steer_joint in zip(self.wheel_joints, self.steer_joints, strict=True):
             s = spin[wheel_joint]
-            ok = not (s.seq != _NEVER and self._is_stale('joint_states', s.t_ns, t_ns))
+            stale = s.seq != _NEVER and self._is_stale('joint_states', s.t_ns, t_ns)
+            seen = s.seq != _NEVER
             speeds.append(s.value)
             if steer_joint:
                 d = steer[steer_joint]
                 steers.append(d.value)
-                ok = ok and not (d.seq != _NEVER
-                                 and self._is_stale('joint_states', d.t_ns, t_ns))
+                stale = stale or (d.seq != _NEVER
+                                  and self._is_stale('joint_states', d.t_ns, t_ns))
+                seen = seen and d.seq != _NEVER
             else:
                 steers.append(0.0)
-            active.append(ok)
+            active.append(not stale)
+            usable = usable or (seen and not stale)
+        if not usable:   # every wheel's joints stale or missing: wait for joint states
+            self.withheld_stale += 1
+            return None
+        self._last_output_seq = self._seq
+        self.outputs += 1
         _, vx, vy, yaw_rate = self._odom
         ax, ay = self._imu
         return VehicleInput(stamp_ns, t_ns, vx, vy, yaw_rate, tuple(speeds), tuple(steers),

@@ -23,6 +23,7 @@ per-wheel arrows. Without tf2_msgs the node says so once at start-up; ``vehicle_
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any, Final
 
@@ -229,6 +230,13 @@ class VehicleFrontEnd:
             recorder.on_input(self.topic_names[name], raw, t_ns)
         return t_ns
 
+    def _report_if_due(self) -> None:
+        """As the node's own input path: /diagnostics from here when due (timers starve
+        under an input flood)."""
+        report = getattr(self.node, '_report', None)
+        if report is not None and time.monotonic_ns() >= report.due_ns:
+            self.node._publish_diagnostics()
+
     def _bad(self, name: str, exc: Exception) -> None:
         self.decode_errors[name] += 1
         self.sync.problems[name] = f'message not decoded: {exc}'
@@ -245,6 +253,7 @@ class VehicleFrontEnd:
         trigger = self.sync.feed_odom(m.stamp_ns, m.vx, m.vy, m.yaw_rate, t_ns)
         if trigger is not None:
             self.compute(trigger)
+        self._report_if_due()
 
     def _on_joint_states(self, raw: bytes) -> None:
         t_ns = self._receive('joint_states', raw)
@@ -256,6 +265,7 @@ class VehicleFrontEnd:
         trigger = self.sync.feed_joints(m.stamp_ns, m.names, m.position, m.velocity, t_ns)
         if trigger is not None:
             self.compute(trigger)
+        self._report_if_due()
 
     def _on_imu(self, raw: bytes) -> None:
         t_ns = self._receive('imu', raw)
@@ -265,6 +275,7 @@ class VehicleFrontEnd:
             self._bad('imu', exc)
             return
         self.sync.feed_imu(m.stamp_ns, m.ax, m.ay, t_ns)
+        self._report_if_due()
 
     def on_tick(self) -> None:
         trigger = self.sync.tick(self.node._now_ns())
