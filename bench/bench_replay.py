@@ -1,8 +1,10 @@
 """Replay throughput: wheel samples per second through ``tyre-ros replay``'s engine for a
 recording of 1e6 wheel samples (4 wheels x 250k ticks, 4e6 Float64 input messages), beside
-decoding the same bag message by message with mcap-ros2-support.
+decoding the same bag message by message with mcap-ros2-support. ``--dynamics`` also
+replays it with ``dynamics: relaxation`` (``tyre-ros replay --dynamics relaxation``: one
+``step_transient`` call per node computation, in order, as the node made them).
 
-    python bench/bench_replay.py [--samples 1000000] [--keep DIR]
+    python bench/bench_replay.py [--samples 1000000] [--dynamics]
 """
 
 from __future__ import annotations
@@ -52,20 +54,27 @@ def main() -> None:
     parser.add_argument('--samples', type=int, default=1_000_000)
     parser.add_argument('--decode-sample', type=int, default=200_000,
                         help='messages decoded with mcap-ros2-support (rate extrapolated)')
+    parser.add_argument('--dynamics', action='store_true',
+                        help='also replay with dynamics: relaxation')
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         rec = Path(tmp) / 'rec'
         write_s = make_recording(rec, args.samples)
         print(f'recording: {args.samples} wheel samples = {args.samples * 4} messages, '
               f'written in {write_s:.1f} s')
-        for exact in (True, False):
+        runs = [(True, 'steady'), (False, 'steady')]
+        if args.dynamics:
+            runs.append((True, 'relaxation'))
+        for exact, dynamics in runs:
             t0 = time.perf_counter()
             with open_bag(rec) as bag:
-                replay = run_replay(bag, resolve(bag), exact=exact)
+                replay = run_replay(bag, resolve(bag), exact=exact,
+                                    overrides={'dynamics': dynamics})
             t1 = time.perf_counter()
-            write_bag(replay, Path(tmp) / f'out{int(exact)}')
+            write_bag(replay, Path(tmp) / f'out{int(exact)}{dynamics}')
             t2 = time.perf_counter()
-            label = 'exact (scalar path)' if exact else '--fast (numpy path)'
+            label = ('--dynamics relaxation' if dynamics == 'relaxation' else
+                     'exact (scalar path)' if exact else '--fast (numpy path)')
             print(f'replay {label:22s}: {replay.samples / (t1 - t0):10,.0f} samples/s '
                   f'aligned+evaluated ({t1 - t0:.1f} s); with output bag '
                   f'{replay.samples / (t2 - t0):10,.0f} samples/s ({t2 - t0:.1f} s)')
