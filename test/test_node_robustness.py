@@ -184,7 +184,7 @@ def test_bad_params_file_fails_with_one_line(tmp_path: Path) -> None:
         rc = proc.proc.wait(30)
     finally:
         proc.kill()
-    assert rc == 1
+    assert rc == 2  # start-up errors exit 2
     err = proc.stderr()
     assert 'Traceback' not in err
     assert 'mu_x0' in err and '(0, 5]' in err, err

@@ -7,25 +7,34 @@ Usage::
 ``--executor`` overrides the ``executor`` parameter. SIGINT and SIGTERM shut the node down
 cleanly (exit code 0): the callback that is running finishes first, so a tick is never cut
 in half (its wrench published and recorded but not its patch) and the recording is closed
-with everything the node published. A second signal stops at once. A bad parameter at
-start-up is reported on one line (exit code 1).
+with everything the node published. A second signal stops at once.
+
+A start-up error is one line on stderr, ``tyre_node: error: <file or key>: <reason>``, and
+exit code 2, never a traceback: a params file that is missing, not a regular file, or that
+rcl rejects (its reason, with PyYAML's line and column when PyYAML sees the problem too),
+other invalid ROS arguments, a parameter value the validator rejects (it names the key), a
+recording directory that cannot be created.
 """
 
 from __future__ import annotations
 
 import argparse
+import re
 import signal
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from types import FrameType
 
 import rclpy
 from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
+    NameValidationException,
     ParameterException,
 )
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
@@ -34,7 +43,8 @@ from tyre_ros.core.errors import TyreRosError
 from tyre_ros.node.ros_params import EXECUTORS
 
 STARTUP_ERRORS = (TyreRosError, InvalidParameterValueException, InvalidParameterTypeException,
-                  ParameterException, ValueError)
+                  ParameterException, NameValidationException, ValueError, OSError)
+EXIT_STARTUP_ERROR = 2
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 SPIN_TIMEOUT_S = 0.1  # the longest a stop request waits for the spin loop to notice it
 
@@ -97,6 +107,74 @@ def spin(executor: Executor, stop: StopRequest) -> None:
         executor.spin_until_future_complete(Future(), timeout_sec=SPIN_TIMEOUT_S)
 
 
+def params_files(argv: Sequence[str]) -> list[str]:
+    """The ``--params-file`` arguments inside ``--ros-args`` sections of ``argv``."""
+    files: list[str] = []
+    in_ros = False
+    tokens = iter(argv)
+    for token in tokens:
+        if token == '--ros-args':
+            in_ros = True
+        elif token == '--':
+            in_ros = False
+        elif in_ros and token == '--params-file':
+            path = next(tokens, None)
+            if path is not None:
+                files.append(path)
+    return files
+
+
+def check_params_files(argv: Sequence[str]) -> None:
+    """Every params file exists, is a regular file and can be read; else ``TyreRosError``."""
+    for name in params_files(argv):
+        path = Path(name)
+        try:
+            if not path.exists():
+                raise TyreRosError('params file does not exist', source=name)
+            if not path.is_file():
+                raise TyreRosError('params file is not a regular file (a directory?)',
+                                   source=name)
+            with path.open('rb'):
+                pass
+        except OSError as exc:
+            raise TyreRosError(f'params file cannot be read: {exc.strerror or exc}',
+                               source=name) from None
+
+
+def _yaml_problem(path: str) -> str:
+    """PyYAML's view of a file rcl rejected: the problem with line and column, or ''."""
+    try:
+        import yaml
+        text = Path(path).read_text(encoding='utf-8')
+        yaml.safe_load(text)
+    except ImportError:
+        return ''
+    except UnicodeDecodeError as exc:
+        return f'not UTF-8 text ({exc.reason} at byte {exc.start})'
+    except OSError as exc:
+        return str(exc.strerror or exc)
+    except RecursionError:
+        return 'nested too deeply'
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark
+        where = '' if mark is None else f' at line {mark.line + 1}, column {mark.column + 1}'
+        return f'YAML: {exc.problem or exc.context}{where}'
+    except yaml.YAMLError as exc:
+        return f'YAML: {exc}'.replace('\n', ' ')
+    return ''
+
+
+def ros_args_error(exc: BaseException) -> str:
+    """One line for an ``RCLInvalidROSArgsError``: the params file and rcl's reason."""
+    text = re.sub(r',? at /[^,]*?\.c:\d+', '', str(exc)).replace('\n', ' ').strip()
+    found = re.search(r"Couldn't parse params file: '--params-file (.*?)'\. Error: (.*)", text)
+    if found is None:
+        return f'invalid ROS arguments: {text}'
+    path, reason = found.group(1), found.group(2).strip()
+    detail = _yaml_problem(path)
+    return f'{path}: params file rejected by rcl: {reason}' + (f' ({detail})' if detail else '')
+
+
 def _parse(argv: Sequence[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog='tyre_node', description=__doc__.split('\n')[0])
     parser.add_argument('--executor', choices=EXECUTORS, default=None,
@@ -107,18 +185,23 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
 def main(args: Sequence[str] | None = None) -> int:
     """Run ``TyreNode`` until SIGINT/SIGTERM; return the process exit code."""
     argv = list(sys.argv if args is None else args)
-    options = _parse(remove_ros_args(argv)[1:])
-    stop = StopRequest()
-    stop.install()
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        check_params_files(argv)
+        options = _parse(remove_ros_args(argv)[1:])
+        stop = StopRequest()
+        stop.install()
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except TyreRosError as exc:
+        return startup_error(str(exc))
+    except _rclpy.RCLInvalidROSArgsError as exc:
+        return startup_error(ros_args_error(exc))
     node = None
     try:
         from tyre_ros.node.tyre_node import TyreNode
         try:
             node = TyreNode()
         except STARTUP_ERRORS as exc:
-            print(f'tyre_node: error: {exc}', file=sys.stderr)
-            return 1
+            return startup_error(str(exc))
         except Exception:
             if not rclpy.ok():  # SIGINT/SIGTERM during start-up: a clean stop, not a crash
                 return 0
@@ -136,6 +219,12 @@ def main(args: Sequence[str] | None = None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def startup_error(text: str) -> int:
+    """Print ``tyre_node: error: <text>`` on one line; the start-up error exit code."""
+    print('tyre_node: error: ' + ' '.join(text.split()), file=sys.stderr)
+    return EXIT_STARTUP_ERROR
 
 
 if __name__ == '__main__':

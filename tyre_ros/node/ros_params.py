@@ -13,6 +13,9 @@ plus the change (``ModelBuilder.candidate``); nothing is stored until that succe
 
 from __future__ import annotations
 
+import os
+import re
+import string
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -195,11 +198,121 @@ def as_number(name: str, value: Any) -> float:
     return float(value)
 
 
+#: bounds of string settings (every string parameter, any name)
+MAX_STRING_LENGTH: Final[int] = 4096
+MAX_WHEELS: Final[int] = 64
+MAX_WHEEL_NAME: Final[int] = 64
+MAX_FRAME_ID: Final[int] = 256
+PATH_MAX: Final[int] = 4095   #: bytes of a path (Linux PATH_MAX less the NUL)
+NAME_MAX: Final[int] = 255    #: bytes of one path component
+PATH_SETTINGS: Final[frozenset[str]] = frozenset({'record.path', 'magic_formula.tir_file'})
+#: a wheel name prefixes relative topic names: ROS name tokens separated by '/'
+_WHEEL_RE = re.compile(r'[A-Za-z_][A-Za-z0-9_]*(?:/[A-Za-z_][A-Za-z0-9_]*)*\Z')
+#: what a frame id may contain around {wheel} (tf2 frame ids: no spaces, no leading '/')
+_FRAME_TEXT_RE = re.compile(r'[A-Za-z0-9_./-]*\Z')
+
+
+def _shown(value: str, limit: int = 40) -> str:
+    return repr(value) if len(value) <= limit else f'{value[:limit]!r}... ({len(value)} chars)'
+
+
+def check_strings(name: str, value: Any) -> None:
+    """Any string parameter (or string in an array): no NUL, at most MAX_STRING_LENGTH.
+
+    ROS strings are C strings: a NUL would silently cut the value where rcl reads it.
+    """
+    items = value if isinstance(value, (list, tuple)) else (value,)
+    for item in items:
+        if not isinstance(item, str):
+            continue
+        if '\x00' in item:
+            raise TyreModelError(f'value {_shown(item)} contains a NUL character (ROS strings '
+                                 'end at the first NUL)', key=name)
+        if len(item) > MAX_STRING_LENGTH:
+            raise TyreModelError(f'value {_shown(item)} is longer than {MAX_STRING_LENGTH} '
+                                 'characters', key=name)
+
+
+def check_path(name: str, value: Any) -> str:
+    """A file or directory path: a string the OS can take (PATH_MAX, NAME_MAX per part)."""
+    if not isinstance(value, str):
+        raise TyreModelError(f'value {value!r} is not a string', key=name)
+    raw = os.fsencode(value)
+    if len(raw) > PATH_MAX:
+        raise TyreModelError(f'value {_shown(value)} is longer than {PATH_MAX} bytes, the '
+                             'longest path the OS takes', key=name)
+    for part in Path(value).parts:
+        size = len(os.fsencode(part))
+        if size > NAME_MAX:
+            raise TyreModelError(f'value {_shown(value)}: the path component {_shown(part)} '
+                                 f'is {size} bytes, more than the {NAME_MAX} a file name may '
+                                 'have', key=name)
+    return value
+
+
+def check_wheels(name: str, value: Any) -> list[str]:
+    """Wheel names: 1..MAX_WHEELS unique ROS names (they prefix the wheel's topics)."""
+    if not isinstance(value, (list, tuple)) or not all(isinstance(w, str) for w in value):
+        raise TyreModelError(f'value {value!r} is not a list of strings', key=name)
+    wheels = list(value)
+    if not wheels or len(wheels) > MAX_WHEELS or len(set(wheels)) != len(wheels):
+        raise TyreModelError(f'value {wheels!r} must be 1 to {MAX_WHEELS} unique names',
+                             key=name)
+    for wheel in wheels:
+        if len(wheel) > MAX_WHEEL_NAME or not _WHEEL_RE.match(wheel):
+            raise TyreModelError(
+                f'wheel name {_shown(wheel)} is not a valid ROS name for <wheel>/speed etc.: '
+                'letters, digits and _ (not starting with a digit), tokens separated by /, '
+                f'at most {MAX_WHEEL_NAME} characters', key=name)
+    return wheels
+
+
+def check_frame_id_template(name: str, value: Any) -> str:
+    """``{wheel}`` (and only that field, without format spec or conversion) in text that
+    makes a valid frame id of at most MAX_FRAME_ID characters for any valid wheel name."""
+    if not isinstance(value, str):
+        raise TyreModelError(f'value {value!r} is not a string', key=name)
+    limit = MAX_FRAME_ID - MAX_WHEEL_NAME + len('{wheel}')
+    if len(value) > limit:
+        raise TyreModelError(f'value {_shown(value)} is longer than {limit} characters (frame '
+                             f'ids are at most {MAX_FRAME_ID})', key=name)
+    try:
+        parts = list(string.Formatter().parse(value))
+    except ValueError as exc:
+        raise TyreModelError(f'value {_shown(value)} is not a template ({exc})',
+                             key=name) from None
+    fields = [(field, spec, conv) for _, field, spec, conv in parts if field is not None]
+    if not fields:
+        raise TyreModelError(f'value {_shown(value)} does not contain {{wheel}}: every wheel '
+                             'would get the same frame', key=name)
+    for field, spec, conv in fields:
+        if field != 'wheel' or spec or conv:
+            text = '{' + field + (f'!{conv}' if conv else '') + (f':{spec}' if spec else '') + '}'
+            raise TyreModelError(f'value {_shown(value)}: only {{wheel}} may be replaced, '
+                                 f'not {_shown(text)}', key=name)
+    literal = ''.join(text for text, *_ in parts)
+    if value.startswith('/') or not _FRAME_TEXT_RE.match(literal):
+        raise TyreModelError(f'value {_shown(value)} does not make a valid frame id: around '
+                             '{wheel} only letters, digits, _ . - / and no leading /',
+                             key=name)
+    return value
+
+
 def check_setting(name: str, value: Any) -> Any:
-    """Validate a node-setting value; return it normalised or raise ``TyreModelError``."""
+    """Validate a node-setting value; return it normalised or raise ``TyreModelError``.
+
+    Every parameter goes through here (start-up and live changes alike): a name must not be
+    empty, strings are bounded and NUL-free (``check_strings``), node settings are checked
+    against their ``Setting``.
+    """
+    if not name:
+        raise TyreModelError('a parameter name must not be empty', key="''")
+    check_strings(name, value)
     setting = SETTINGS_BY_NAME.get(name)
     if setting is None:
         return value
+    if name in PATH_SETTINGS:
+        return check_path(name, value)
     if name.startswith('timeout.'):
         number = as_number(name, value)
         if not (number == -1.0 or 0.0 <= number <= 3600.0):
@@ -223,18 +336,9 @@ def check_setting(name: str, value: Any) -> Any:
                                  key=name)
         return value
     if name == 'frame_id_template':
-        if not isinstance(value, str):
-            raise TyreModelError(f'value {value!r} is not a string', key=name)
-        try:
-            value.format(wheel='fl')
-        except (KeyError, IndexError, ValueError) as exc:
-            raise TyreModelError(f'value {value!r} is not a template with only {{wheel}} '
-                                 f'({exc!r})', key=name) from None
+        return check_frame_id_template(name, value)
     if name == 'wheels':
-        wheels = list(value)
-        if not wheels or len(set(wheels)) != len(wheels) or not all(wheels):
-            raise TyreModelError(f'value {wheels!r} must be non-empty, unique names',
-                                 key=name)
+        return check_wheels(name, value)
     return value
 
 
