@@ -9,9 +9,12 @@ Per wheel ``<w>`` (relative to the node namespace):
   with the contact-patch state), plus one status per wheel on ``/diagnostics`` at 1 Hz.
 
 When to compute is decided by ``tyre_ros.core.sync.InputSync`` (the same policy the replay
-tool uses); the maths is ``TyreModel.evaluate``; parameters and their live validation are in
-``ros_params``. Every input enters through ``_on_input`` and every message leaves through
-``_publish``: the recorder (``record.path``) is plugged in at those two places.
+tool uses); the maths is ``TyreModel.evaluate`` through ``core.dynamics_state.WheelDynamics``
+(``dynamics: relaxation``: ``step_transient`` from each wheel's transient state, reset by
+the ``~/reset_dynamics`` service, whose calls go out on ``~/dynamics_reset`` for the
+replay); parameters and their live validation are in ``ros_params``. Every input enters
+through ``_on_input`` and every message leaves through ``_publish``: the recorder
+(``record.path``) is plugged in at those two places.
 """
 
 from __future__ import annotations
