@@ -33,7 +33,7 @@ the same ``t_ns`` (coarse clocks, replays) are still ordered.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Final
 
@@ -139,6 +139,14 @@ class InputSync:
         if not seconds >= 0.0:
             raise ValueError(f'{name} timeout {seconds!r} s must be >= 0 (0 = never stale)')
         self._own_timeout_ns[name] = int(round(seconds * 1e9))
+
+    def set_timeouts(self, settings: Mapping[str, object]) -> None:
+        """Every input's timeout from node settings ``timeout.<input>`` [s]: -1 (or absent)
+        = ``input_timeout``, 0 = never stale (see ``set_timeout``)."""
+        for name in ALL_INPUTS:
+            value = settings.get('timeout.' + name, -1.0)
+            own = float(value) if isinstance(value, (int, float)) else -1.0
+            self.set_timeout(name, own if own >= 0.0 else None)
 
     def _timeout_of(self, name: str) -> int:
         return self._own_timeout_ns.get(name, self._timeout_ns)

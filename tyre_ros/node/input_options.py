@@ -46,8 +46,6 @@ def input_qos(base: QoSProfile, name: str, values: Mapping[str, Any]) -> QoSProf
 def apply_timeouts(values: Mapping[str, Any], sync: InputSync, vehicle: Any = None) -> None:
     """Set the per-input timeouts of the wheel-topic aligner (and of the vehicle front end,
     if any) from the settings."""
-    for name in ALL_INPUTS:
-        own = float(values.get(TIMEOUT_PREFIX + name, -1.0))
-        sync.set_timeout(name, own if own >= 0.0 else None)
+    sync.set_timeouts(values)
     if vehicle is not None:
         vehicle.set_timeouts(values)

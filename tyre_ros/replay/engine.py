@@ -213,6 +213,7 @@ def run_replay(bag: Bag, layout: Layout, *, overrides: Mapping[str, Any] | None 
     segments = [Segment(0, None, dict(values), model)]
     policy = str(values['publish_on'])
     sync = InputSync(layout.wheels, policy=policy, input_timeout=float(values['input_timeout']))
+    sync.set_timeouts(values)   # the node's per-input timeout.* settings
     for wheel, name, value in events.constants:
         sync.set_constant(wheel, name, value)
     ticks = _ticks(policy, events, wrench_topics, values, notes)
@@ -306,6 +307,8 @@ def _apply(change: tuple[int, int, dict[str, Any]], values: dict[str, Any],
     values.update(candidate)
     if 'input_timeout' in updates:
         sync.input_timeout = float(values['input_timeout'])
+    if any(str(n).startswith('timeout.') for n in updates):
+        sync.set_timeouts(values)
     segments.append(Segment(len(segments), t_ns, dict(values), model, tuple(updates)))
     return segments[-1].index
 
