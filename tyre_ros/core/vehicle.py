@@ -651,37 +651,61 @@ def wheel_states(vehicle: Vehicle, *, vx: ArrayLike, vy: ArrayLike, yaw_rate: Ar
     bax, bay = _body(ax, 'ax'), _body(ay, 'ay')
     omega = _per_wheel(wheel_speed, 'wheel_speed', n, vehicle.wheels)
     delta = _per_wheel(steer, 'steer', n, vehicle.wheels)
-    shape = np.broadcast_shapes(bvx.shape, bvy.shape, br.shape, bax.shape, bay.shape,
-                                omega.shape, delta.shape, (n,))
+    body = (bvx, bvy, br, bax, bay)
+    shape: tuple[int, ...] = (n,)
+    if omega.shape != shape or delta.shape != shape or any(b.ndim for b in body):
+        shape = np.broadcast_shapes(bvx.shape, bvy.shape, br.shape, bax.shape, bay.shape,
+                                    omega.shape, delta.shape, shape)
+    clean = (bool((np.abs(delta) < STEER_LIMIT).all())      # False for NaN and inf too
+             and bool(np.isfinite(omega).all()) and all(_finite(b) for b in body))
+    if clean:  # the usual case: no errstate, no per-element status work
+        out = _kinematics(vehicle, shape, body, omega, delta)
+        status = np.zeros(shape, dtype=np.uint8)
+    else:
+        with np.errstate(all='ignore'):
+            out = _kinematics(vehicle, shape, body, omega, delta)
+        status = _status(shape, body, omega, delta)
+        bad = status != Status.OK
+        for arr in out[:6]:
+            arr[bad] = np.nan
+    wvx, slip, alpha, fz, wvy, vr, tipping = out
+    steer_out = delta.copy() if delta.shape == shape else np.array(np.broadcast_to(delta, shape))
+    return WheelStates(vx=wvx, slip=slip, alpha=alpha, fz=fz, status=status, vy=wvy, vr=vr,
+                       steer=steer_out, tipping=tipping)
+
+
+def _finite(arr: FloatArray) -> bool:
+    return math.isfinite(float(arr)) if arr.ndim == 0 else bool(np.isfinite(arr).all())
+
+
+def _full(arr: FloatArray, shape: tuple[int, ...]) -> FloatArray:
+    """``arr`` (a fresh result) as a writable array of ``shape``."""
+    return arr if arr.shape == shape else np.array(np.broadcast_to(arr, shape))
+
+
+def _kinematics(vehicle: Vehicle, shape: tuple[int, ...], body: Sequence[FloatArray],
+                omega: FloatArray, delta: FloatArray) -> tuple[Any, ...]:
+    """(vx, slip, alpha, fz, vy, vr, tipping), fresh arrays of ``shape``; the one sequence
+    of element-wise operations for every call (node and replay agree bit for bit)."""
+    lay = vehicle._layout
+    bvx, bvy, br, bax, bay = body
     vmin = vehicle.min_speed
     vmin2, half_inv = vmin * vmin, 0.5 / vmin
-    with np.errstate(invalid='ignore', over='ignore', divide='ignore'):
-        vxi = bvx - br * lay.y
-        vyi = bvy + br * lay.x
-        cos_d = np.cos(np.ascontiguousarray(delta))
-        sin_d = np.sin(np.ascontiguousarray(delta))
-        wvx: FloatArray = np.broadcast_to(cos_d * vxi + sin_d * vyi, shape)
-        wvy: FloatArray = np.broadcast_to(cos_d * vyi - sin_d * vxi, shape)
-        vr: FloatArray = np.broadcast_to(omega * lay.radius, shape)
-        avx = np.abs(wvx)
-        denom = np.where(avx >= vmin, avx, (wvx * wvx + vmin2) * half_inv)
-        slip = (vr - wvx) / denom
-        alpha = np.arctan(np.ascontiguousarray(wvy / denom))
-        px = vehicle.cg_x - bax * lay.h_over_g
-        py = vehicle.cg_y - bay * lay.h_over_g
-        fz, tipping = _loads(lay, px, py, shape)
-    status = _status(shape, (bvx, bvy, br, bax, bay), omega, delta)
-    out_vx: FloatArray = np.array(wvx, dtype=np.float64)
-    out_vy: FloatArray = np.array(wvy, dtype=np.float64)
-    out_vr: FloatArray = np.array(vr, dtype=np.float64)
-    bad = status != Status.OK
-    if bad.any():
-        for arr in (out_vx, slip, alpha, fz, out_vy, out_vr):
-            arr[bad] = np.nan
-    return WheelStates(vx=out_vx, slip=slip, alpha=alpha, fz=fz, status=status, vy=out_vy,
-                       vr=out_vr,
-                       steer=np.array(np.broadcast_to(delta, shape)),
-                       tipping=np.broadcast_to(tipping, shape).copy())
+    vxi: FloatArray = bvx - br * lay.y
+    vyi: FloatArray = bvy + br * lay.x
+    cos_d: FloatArray = np.cos(np.ascontiguousarray(delta))
+    sin_d: FloatArray = np.sin(np.ascontiguousarray(delta))
+    wvx = _full(cos_d * vxi + sin_d * vyi, shape)
+    wvy = _full(cos_d * vyi - sin_d * vxi, shape)
+    vr = _full(np.multiply(omega, lay.radius), shape)
+    avx = np.abs(wvx)
+    denom = np.where(avx >= vmin, avx, (wvx * wvx + vmin2) * half_inv)
+    slip = (vr - wvx) / denom
+    alpha = np.arctan(wvy / denom)
+    px = vehicle.cg_x - bax * lay.h_over_g
+    py = vehicle.cg_y - bay * lay.h_over_g
+    fz, tipping = _loads(lay, px, py, shape)
+    return wvx, slip, alpha, fz, wvy, vr, tipping
 
 
 def _status(shape: tuple[int, ...], body: Sequence[FloatArray], omega: FloatArray,
@@ -702,27 +726,23 @@ def _status(shape: tuple[int, ...], body: Sequence[FloatArray], omega: FloatArra
 
 def _loads(lay: _Layout, px: FloatArray, py: FloatArray,
            shape: tuple[int, ...]) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
-    """Loads [N] of shape ``shape`` and the per-sample tipping flag (shape[:-1] + (1,))."""
+    """Loads [N] and the tipping flag, both of ``shape``."""
     if lay.collinear:  # single track: the centre of pressure projected onto the wheel line
         ox, oy, dx, dy = lay.line
         t = (px - ox) * dx + (py - oy) * dy
         px, py = ox + t * dx, oy + t * dy
     c0, cx, cy = lay.nominal
-    weights = np.array(np.broadcast_to(c0 + cx * px + cy * py, shape))
-    sample_shape = shape[:-1] + (1,)
-    tipping = np.zeros(sample_shape, dtype=bool)
-    lifted = np.any(weights < -WEIGHT_EPS, axis=-1, keepdims=True)
-    if lifted.any():
-        pxs = np.broadcast_to(px, sample_shape)
-        pys = np.broadcast_to(py, sample_shape)
-        rows = np.broadcast_to(lifted & np.isfinite(pxs) & np.isfinite(pys), sample_shape)
-        flat_w = weights.reshape(-1, lay.n)
-        sel = rows.reshape(-1)
-        sub_w, sub_tip = _active_set(lay, flat_w[sel], pxs.reshape(-1)[sel],
-                                     pys.reshape(-1)[sel])
+    weights = _full(c0 + cx * px + cy * py, shape)
+    tipping = np.zeros(shape, dtype=bool)
+    if (weights < -WEIGHT_EPS).any():  # NaN compares False: a NaN sample is never lifted
+        n = lay.n
+        flat_w = weights.reshape(-1, n)
+        pxs = np.broadcast_to(px, shape[:-1] + (1,)).reshape(-1)
+        pys = np.broadcast_to(py, shape[:-1] + (1,)).reshape(-1)
+        sel = (flat_w < -WEIGHT_EPS).any(axis=1) & np.isfinite(pxs) & np.isfinite(pys)
+        sub_w, sub_tip = _active_set(lay, flat_w[sel], pxs[sel], pys[sel])
         flat_w[sel] = sub_w
-        flat_tip = tipping.reshape(-1)
-        flat_tip[sel] = sub_tip
+        tipping.reshape(-1, n)[sel] = sub_tip[:, np.newaxis]
     np.maximum(weights, 0.0, out=weights)
     return weights * lay.weight, tipping
 
