@@ -208,3 +208,30 @@ def test_live_node_settings(rig: Any) -> None:
     assert not set_one(t, client, 'input_timeout', 0.0).successful
     assert set_one(t, client, 'input_timeout', 2).successful
     assert set_one(t, client, 'frame_id_template', '{wheel}_contact').successful
+
+
+def test_dynamics_switch_live(rig: Any) -> None:
+    """``dynamics`` through the real parameter service: a bad value is rejected with a
+    reason naming it and the choices; ``relaxation`` is accepted and its first wrench is
+    the steady one (each wheel starts from the steady state of its inputs); and back."""
+    _, t, client = rig
+    pytest.importorskip('tyre_ros.core.transient')
+    before = wrench_now(t)
+    for bad in ('transient', 'RELAXATION', 1.0):
+        result = set_one(t, client, 'dynamics', bad)
+        assert not result.successful
+        if isinstance(bad, str):  # our validator; a number is refused by rclpy's type check
+            assert 'dynamics' in result.reason and repr(bad) in result.reason
+            assert 'steady, relaxation' in result.reason, result.reason
+        else:
+            assert 'STRING' in result.reason, result.reason
+    assert current(t, client, 'dynamics') == ['steady']
+    result = set_one(t, client, 'dynamics', 'relaxation')
+    assert result.successful, result.reason
+    first = wrench_now(t)
+    assert first == pytest.approx(before, rel=1e-12, abs=1e-9)
+    other = wrench_now(t, tick=9)                     # a step of the inputs: it lags
+    assert abs(other[1] - expected(load_brush_params(PARAMS), tick=9)[1]) > 1.0
+    result = set_one(t, client, 'dynamics', 'steady')
+    assert result.successful, result.reason
+    assert wrench_now(t) == before
