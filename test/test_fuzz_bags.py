@@ -20,6 +20,7 @@ import random
 import shutil
 import sqlite3
 import struct
+import sys
 import tracemalloc
 import zlib
 from collections.abc import Iterator
@@ -54,7 +55,7 @@ def write_bag(path: Path, compression: str = 'zstd') -> Path:
 
 @contextmanager
 def deadline(seconds: float = CASE_TIMEOUT_S) -> Iterator[None]:
-    faulthandler.dump_traceback_later(seconds, exit=True)
+    faulthandler.dump_traceback_later(seconds, exit=True, file=sys.__stderr__)
     try:
         yield
     finally:
