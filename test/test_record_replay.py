@@ -446,9 +446,11 @@ def step_inputs(tick: int, i: int) -> dict[str, float]:
 
 
 def test_live_relaxation_with_switch_and_reset_replays_exactly(tmp_path: Path) -> None:
+    """A steady start, a live switch to relaxation, a reset_dynamics call, then a live
+    switch to the Magic Formula (its own sigmas), all replayed bit for bit."""
     pytest.importorskip('tyre_ros.core.transient')
     from std_srvs.srv import Trigger
-    ns, n_ticks, switch_at, reset_at = '/test_rec_dyn', 80, 20, 50
+    ns, n_ticks, switch_at, reset_at, mf_at = '/test_rec_dyn', 90, 20, 50, 70
     bag_dir = tmp_path / 'dyn'
     proc = start_recording_node(tmp_path, ns, bag_dir)
     t = Tester('tester_dyn')
@@ -473,6 +475,12 @@ def test_live_relaxation_with_switch_and_reset_replays_exactly(tmp_path: Path) -
                 future = reset.call_async(Trigger.Request())
                 assert t.spin_until(future.done, 15.0)
                 assert future.result().success
+            if tick == mf_at:   # the Magic Formula's own relaxation lengths from here on
+                future = params.set_parameters_atomically([
+                    Parameter('magic_formula.tir_file', value=str(TIR)),
+                    Parameter('model', value='magic_formula')])
+                assert t.spin_until(future.done, 15.0)
+                assert future.result().result.successful, future.result().result.reason
             want = {w: len(t.wrenches[w]) + 1 for w in WHEELS}
             for i, w in enumerate(WHEELS):
                 values = step_inputs(tick, i)
@@ -510,18 +518,23 @@ def test_live_relaxation_with_switch_and_reset_replays_exactly(tmp_path: Path) -
             bag, run_replay(bag, resolve(bag), overrides={'dynamics': 'steady'}))
     assert comparison.identical, comparison.text()
     assert not steady_replay.identical
-    assert [s.values['dynamics'] for s in replay.segments] == ['steady', 'relaxation']
+    assert [s.values['dynamics'] for s in replay.segments] == [
+        'steady', 'relaxation', 'relaxation']
+    assert [s.model.kind for s in replay.segments] == ['brush', 'brush', 'magic_formula']
     assert any('1 reset_dynamics call(s)' in note for note in replay.notes), replay.notes
     for w in WHEELS:
         data = replay.wheels[w]
         index = {int(s): i for i, s in enumerate(data.t_ns.tolist())}
         for tick, msg in live[w].items():
             i = index[stamp_ns(msg)]
-            assert data.segment[i] == (0 if tick < switch_at else 1)
+            assert data.segment[i] == (0 if tick < switch_at else 1 if tick < mf_at else 2)
             assert data.column('fy')[i] == msg.wrench.force.y            # bit for bit
         alpha_t = data.column('alpha_transient')
         assert np.isnan(alpha_t[data.segment == 0]).all()
-        assert np.isfinite(alpha_t[data.segment == 1]).all()
+        assert np.isfinite(alpha_t[data.segment >= 1]).all()
+        sigma_y = data.column('sigma_y')
+        assert (sigma_y[data.segment >= 1] > 0.0).all()
+        assert not set(sigma_y[data.segment == 1]) & set(sigma_y[data.segment == 2])  # MF's own
     out = cli('replay', str(bag_dir), '--out', str(tmp_path / 'out'), '--compare')
     assert out.returncode == 0, out.stderr
     assert 'replay reproduces the recorded wrenches exactly' in out.stderr
