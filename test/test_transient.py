@@ -289,6 +289,24 @@ def test_brush_load_beyond_model_keeps_state(brush: TyreModel) -> None:
     assert new.slip[1] == state.slip[1]
 
 
+def test_the_model_judges_its_own_domain(brush: TyreModel) -> None:
+    """A wheel the model rejects beyond the checks of the dynamics (here a speed beyond the
+    brush's numeric domain) keeps its state and reports the model's status."""
+    state = _moving_state(brush)
+    inputs = {k: list(v) for k, v in MOVING.items()}
+    inputs['vx'][1] = 1e6
+    steady = brush.evaluate(vx=[1e6], slip=[0.05], alpha=[0.0], fz=[FZ])
+    if steady.status[0] == Status.OK:
+        pytest.skip('this brush model accepts vx = 1e6 m/s')
+    result, new = step_transient(brush, state, dt=0.01, **inputs)
+    assert result.status[1] == steady.status[0]
+    assert result.transient_status[1] == TransientStatus.HELD_INVALID_INPUT
+    assert new.slip[1] == state.slip[1] and new.tan_alpha[1] == state.tan_alpha[1]
+    assert math.isnan(result.sigma_x[1])
+    sx, _ = relaxation_lengths(brush, vx=1e6, slip=0.05, alpha=0.0, fz=FZ)
+    assert math.isnan(sx)
+
+
 def test_airborne_relaxes_at_once(brush: TyreModel, mf: TyreModel) -> None:
     """Fz <= 0: no contact, sigma = 0, the state follows the inputs; zero forces."""
     for model in (brush, mf):

@@ -338,6 +338,7 @@ def _brush_sigma(p: BrushParams) -> SigmaFn:
     """sigma = max(k / C, a) per direction (module docstring)."""
     stiffness = _brush_stiffness(p)
     cx, cy = p.carcass_stiffness_x, p.carcass_stiffness_y
+    isfinite = math.isfinite
 
     def sigma(vx: float, s: float, ta: float, fz: float, camber: float,
               press: float) -> tuple[float, float, int]:
@@ -346,6 +347,8 @@ def _brush_sigma(p: BrushParams) -> SigmaFn:
             return _NAN, _NAN, 2
         kx, ky, a = k
         sx, sy = kx / cx, ky / cy
+        if not (isfinite(sx) and isfinite(sy)):  # inputs beyond the numeric domain
+            return _NAN, _NAN, 2
         return (sx if sx > a else a), (sy if sy > a else a), 0
 
     return sigma
@@ -472,33 +475,37 @@ def _valid(v: float, s: float, al: float, f: float, cam: float, pr: float, mf: b
 
 # --- input handling -------------------------------------------------------------------------
 
-def _as_list(value: Any, n: int) -> list[Any] | None:
-    """``value`` as a list of n numbers for the usual (node) call, or None."""
-    kind = type(value)
-    if kind is list:
-        return value if len(value) == n else None
-    if kind is float or kind is int or kind is np.float64:
-        return [float(value)] * n
-    if kind is np.ndarray and value.shape == (n,):
-        return value.tolist()  # type: ignore[no-any-return]
-    return None
-
-
 def _columns(state: TransientState, inputs: tuple[Any, ...]
              ) -> tuple[list[list[Any]], tuple[int, ...]]:
-    """The state and the inputs as equal-length lists, and their broadcast shape."""
+    """The state and the inputs as equal-length lists, and their broadcast shape.
+
+    The usual call (a 1-D state, inputs lists of its length or Python floats) is converted
+    without numpy; anything else is broadcast.
+    """
     s0: Any = state.slip
     t0: Any = state.tan_alpha
-    if type(s0) is list:
-        n = len(s0)
-    elif type(s0) is np.ndarray and s0.ndim == 1:
+    kind = type(s0)
+    if kind is np.ndarray and s0.ndim == 1 and type(t0) is np.ndarray and t0.shape == s0.shape:
         n = s0.shape[0]
+        cols = [s0.tolist(), t0.tolist()]
+    elif kind is list and type(t0) is list and len(t0) == len(s0):
+        n = len(s0)
+        cols = [s0, t0]
     else:
         n = -1
     if n >= 0:
-        cols = [_as_list(v, n) for v in (s0, t0, *inputs)]
-        if not [c for c in cols if c is None]:
-            return cols, (n,)  # type: ignore[return-value]
+        for v in inputs:
+            kind = type(v)
+            if kind is list and len(v) == n:
+                cols.append(v)
+            elif kind is float or kind is int or kind is np.float64:
+                cols.append([float(v)] * n)
+            elif kind is np.ndarray and v.shape == (n,):
+                cols.append(v.tolist())
+            else:
+                break
+        else:
+            return cols, (n,)
     arrays = [np.asarray(v, dtype=np.float64) for v in (s0, t0, *inputs)]
     shape = np.broadcast_shapes(*(a.shape for a in arrays))
     return [np.broadcast_to(a, shape).ravel().tolist() for a in arrays], shape
@@ -583,10 +590,6 @@ def step_transient(model: TyreModel, state: TransientState, *, dt: ArrayLike, vx
         out += (y, t, ap, sx, sy)
         eval_s.append(y)
         eval_a.append(ap)
-    table = np.array(out, dtype=np.float64).reshape(n, 5).T
-    status = np.zeros(n, dtype=np.uint8)
-    for i, code in flags.items():
-        status[i] = code
     pressure_arg: Any = None if pressure is None else pr_l
     if shape == (n,):
         steady = model.evaluate(vx=vx_l, slip=eval_s, alpha=eval_a, fz=fz_l, camber=cam_l,
@@ -599,6 +602,20 @@ def step_transient(model: TyreModel, state: TransientState, *, dt: ArrayLike, vx
                                 fz=shaped(fz_l), camber=shaped(cam_l),
                                 pressure=None if pressure is None else shaped(pr_l),
                                 path=path)
+    model_status = steady.status
+    if model_status.any():
+        # the model is the judge of its inputs: where it gives NaN forces for a wheel that
+        # passed the checks above (a domain limit of its own), that wheel keeps its state
+        fx_flat = steady.fx.ravel().tolist()
+        for i in np.flatnonzero(model_status.ravel()).tolist():
+            if flags.get(i) != TransientStatus.HELD_INVALID_INPUT and not isfinite(fx_flat[i]):
+                flags[i] = TransientStatus.HELD_INVALID_INPUT
+                out[5 * i:5 * i + 5] = (s0_l[i], t0_l[i], atan(t0_l[i]), _NAN, _NAN)
+    table = np.array(out, dtype=np.float64).reshape(n, 5).T
+    status = np.zeros(n, dtype=np.uint8)
+    for i, code in flags.items():
+        status[i] = code
+    if shape != (n,):
         table = table.reshape((5, *shape))
         status = status.reshape(shape)
     new = table[:2].copy()
@@ -632,5 +649,12 @@ def relaxation_lengths(model: TyreModel, *, vx: ArrayLike, slip: ArrayLike, alph
             sx = sy = _NAN
         out_x.append(sx)
         out_y.append(sy)
+    # the model is the judge of its inputs (its own domain limits)
+    steady = model.evaluate(vx=cols[0], slip=cols[1], alpha=cols[2], fz=cols[3],
+                            camber=cols[4], pressure=None if pressure is None else cols[5],
+                            path='scalar')
+    for i, fx in enumerate(steady.fx.tolist()):
+        if not math.isfinite(fx):
+            out_x[i] = out_y[i] = _NAN
     return (np.array(out_x, dtype=np.float64).reshape(shape),
             np.array(out_y, dtype=np.float64).reshape(shape))
