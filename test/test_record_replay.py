@@ -508,9 +508,10 @@ def test_live_relaxation_with_switch_and_reset_replays_exactly(tmp_path: Path) -
             got = force(live[w][tick])
             assert np.allclose((got[0], got[1], got[5]), steady(w, tick), rtol=1e-12,
                                atol=1e-9), (w, tick)
-        for tick in (switch_at + 10, reset_at + 10):           # just after a step: it lags
-            got = force(live[w][tick])
-            assert abs(got[1] - steady(w, tick)[1]) > 1.0, (w, tick)
+        for step_tick in (switch_at + 10, reset_at + 10):      # just after a step: it lags
+            # (in one of its first ticks: a stall longer than input_timeout restarts steady)
+            assert any(abs(force(live[w][tick])[1] - steady(w, tick)[1]) > 1.0
+                       for tick in range(step_tick, step_tick + 4)), (w, step_tick)
     with open_bag(bag_dir) as bag:
         replay = run_replay(bag, resolve(bag))
         comparison = compare_with_recorded(bag, replay)
