@@ -2,8 +2,8 @@
 
 The demo exits 0 only if the replay reproduces the recorded and the live wrenches bit for
 bit (a steady run with a live friction change, then a steering step under ``dynamics:
-relaxation``); these tests run it as a user would (its own process, bounded by a timeout) and check
-what it leaves behind.
+relaxation``); these tests run it as a user would (its own process, bounded by a timeout)
+and check what it leaves behind.
 """
 
 from __future__ import annotations
@@ -72,7 +72,9 @@ def check_run(out: Path, proc: subprocess.CompletedProcess) -> None:
     for line in lines:
         numbers = re.findall(r'(\d+\.\d+) m', line.replace(' -> ', ' m -> '))
         sigma_0, sigma_end, x_alpha, x_fy = map(float, numbers)
-        step = 4.0 / 100.0  # m travelled per tick: the linear interpolation's resolution
+        # the linear interpolation is good to one sample spacing: 0.04 m per 10 ms tick at
+        # 4 m/s, allowing for a late tick or two
+        step = 0.1
         assert sigma_end - step < x_alpha < sigma_0 + step, line
         assert 0.0 < x_fy <= x_alpha + step, line
 
