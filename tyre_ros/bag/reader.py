@@ -56,8 +56,9 @@ FOOTER_SIZE = RECORD_PREFIX + 20
 CHUNK_FIXED = 8 + 8 + 8 + 4 + 4 + 8  #: chunk body without compression name and records
 MESSAGE_HEADER = 2 + 4 + 8 + 8
 COMPRESSIONS = ('', 'zstd', 'lz4')
-#: no zstd frame expands more than this (a 3-byte block header per 128 KiB RLE block)
+#: no zstd frame expands more than this (a block yields at most 128 KiB from >= 4 bytes)
 MAX_ZSTD_RATIO = 1 << 16
+MAX_LZ4_RATIO = 256  #: an lz4 sequence encodes at most ~255 bytes per input byte
 MAX_METADATA_BYTES = 16 << 20  #: a metadata.yaml larger than this is not a rosbag2 one
 MAX_YAML_DEPTH = 64            #: nesting deeper than this in metadata.yaml is refused
 _U16, _U32, _U64 = struct.Struct('<H'), struct.Struct('<I'), struct.Struct('<Q')
@@ -257,7 +258,16 @@ def _decompress(compression: str, data: bytes, size: int, where: str) -> bytes:
         except ImportError as exc:
             raise BagError('lz4 chunk: install the lz4 package to read it', source=where) from exc
         try:
+            declared = int(lz4.frame.get_frame_info(data).get('content_size') or 0)
+            if declared and declared != size:
+                raise BagError(f'lz4 frame holds {declared} bytes, the chunk says {size}',
+                               source=where)
+            if size > MAX_LZ4_RATIO * max(len(data), 1):
+                raise BagError(f'chunk claims {size} uncompressed bytes from {len(data)} '
+                               'compressed ones, more than lz4 can expand', source=where)
             return bytes(lz4.frame.decompress(data))
+        except BagError:
+            raise
         except Exception as exc:  # lz4 raises RuntimeError and friends
             raise BagError(f'corrupt lz4 chunk: {exc}', source=where) from None
     raise BagError(f'unsupported chunk compression {compression[:16]!r}', source=where)
