@@ -363,3 +363,34 @@ def test_node_bad_vehicle_inputs(node: TyreNode) -> None:
     assert cap.front.decode_errors['odom'] == 1
     got = cap.tick(8 * S)
     assert len(got) == 9
+
+
+def test_contact_frames_on_tf(node: TyreNode) -> None:
+    """The /tf path, with a stand-in for tf2_msgs/TFMessage (not installed here): one
+    transform per wheel, child of the base frame, at the contact point, turned by the steer
+    angle, stamped like the wrenches."""
+    cap = Capture(node)
+    sent: list[Any] = []
+
+    class FakeTF:
+        def __init__(self) -> None:
+            self.transforms: list[Any] = []
+
+    class FakePublisher:
+        def publish(self, msg: Any) -> None:
+            sent.append(msg)
+
+    front = node._vehicle
+    front._tf_class = FakeTF
+    front.tf_pub = FakePublisher()
+    cap.tick(3 * S + 9, steer=(0.05, -0.04))
+    (msg,) = sent
+    assert [t.child_frame_id for t in msg.transforms] == [f'{w}_contact' for w in WHEELS]
+    for t, x, y, d in zip(msg.transforms, CAR.wheel_x, CAR.wheel_y, (0.05, -0.04, 0.0, 0.0),
+                          strict=True):
+        assert t.header.frame_id == CAR.base_frame
+        assert (t.header.stamp.sec, t.header.stamp.nanosec) == (3, 9)
+        tr, q = t.transform.translation, t.transform.rotation
+        assert (tr.x, tr.y, tr.z) == (x, y, 0.0)
+        assert (q.x, q.y) == (0.0, 0.0)
+        assert 2.0 * math.atan2(q.z, q.w) == pytest.approx(d, abs=1e-15)
