@@ -75,6 +75,10 @@ def test_schema_is_declared_once_per_field() -> None:
     assert table.count('\n') == len(VEHICLE_SCHEMA) + 1
 
 
+def test_docs_table_is_the_schema() -> None:
+    assert vehicle_markdown() in (ROOT / 'docs' / 'vehicle.md').read_text(encoding='utf-8')
+
+
 def test_shipped_file_is_the_schema_defaults() -> None:
     assert load_vehicle(ROOT / 'config' / 'vehicle.yaml') == Vehicle()
 

@@ -712,15 +712,23 @@ def _status(shape: tuple[int, ...], body: Sequence[FloatArray], omega: FloatArra
             delta: FloatArray) -> npt.NDArray[np.uint8]:
     """Status codes; later rules win: steer range < wheel inf < wheel NaN < body inf <
     body NaN (a body input concerns every wheel of its sample)."""
-    status = np.zeros(shape, dtype=np.uint8)
-    status[np.broadcast_to(~(np.abs(delta) < STEER_LIMIT), shape)] = STEER_STATUS
-    for code, test in ((Status.INF_INPUT, np.isinf), (Status.NAN_INPUT, np.isnan)):
-        status[np.broadcast_to(test(omega) | test(delta), shape)] = code
-    for code, test in ((Status.INF_INPUT, np.isinf), (Status.NAN_INPUT, np.isnan)):
-        hit = np.zeros(shape, dtype=bool)
-        for arr in body:
-            hit |= np.broadcast_to(test(arr), shape)
-        status[hit] = code
+    code = np.where(np.abs(delta) < STEER_LIMIT, np.uint8(0), np.uint8(STEER_STATUS))
+    code = np.where(np.isinf(omega) | np.isinf(delta), np.uint8(Status.INF_INPUT), code)
+    code = np.where(np.isnan(omega) | np.isnan(delta), np.uint8(Status.NAN_INPUT), code)
+    if all(b.ndim == 0 for b in body):  # the node's call: five floats
+        values = [float(b) for b in body]
+        if any(math.isnan(v) for v in values):
+            code = np.full_like(code, Status.NAN_INPUT)
+        elif any(math.isinf(v) for v in values):
+            code = np.full_like(code, Status.INF_INPUT)
+    else:
+        bvx, bvy, br, bax, bay = body
+        body_inf = np.isinf(bvx) | np.isinf(bvy) | np.isinf(br) | np.isinf(bax) | np.isinf(bay)
+        body_nan = np.isnan(bvx) | np.isnan(bvy) | np.isnan(br) | np.isnan(bax) | np.isnan(bay)
+        code = np.where(body_inf, np.uint8(Status.INF_INPUT), code)
+        code = np.where(body_nan, np.uint8(Status.NAN_INPUT), code)
+    status = np.empty(shape, dtype=np.uint8)
+    status[...] = code
     return status
 
 
