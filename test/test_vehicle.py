@@ -407,6 +407,57 @@ def test_tipping_over_a_corner_puts_the_weight_on_one_wheel() -> None:
     np.testing.assert_array_equal(s.fz, [0.0, M * G, 0.0, 0.0])
 
 
+def _nearest_on_polygon(polygon: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Brute force: each point itself if inside the convex polygon (counter-clockwise),
+    else the nearest point of its edges."""
+    best = np.full(len(points), np.inf)
+    nearest = np.zeros_like(points)
+    inside = np.ones(len(points), dtype=bool)
+    for a, b in zip(polygon, np.roll(polygon, -1, axis=0), strict=True):
+        d = b - a
+        t = np.clip((points - a) @ d / (d @ d), 0.0, 1.0)
+        q = a + t[:, np.newaxis] * d
+        dist = np.hypot(*(points - q).T)
+        closer = dist < best
+        best[closer], nearest[closer] = dist[closer], q[closer]
+        inside &= d[0] * (points[:, 1] - a[1]) - d[1] * (points[:, 0] - a[0]) >= 0
+    nearest[inside] = points[inside]
+    return nearest
+
+
+@pytest.mark.parametrize('layout', ['car', 'stiff_front', 'trapezoid', 'tricycle'])
+def test_loads_put_the_centre_of_pressure_at_the_nearest_support_point(layout: str) -> None:
+    """Over random accelerations far beyond the limits (most samples tip): the centroid of
+    the loads is the centre of pressure when it is inside the support polygon, else the
+    polygon's nearest point; the loads always sum to m g."""
+    car, polygon = {
+        'car': (CAR, [[XF, T / 2], [XR, T / 2], [XR, -T / 2], [XF, -T / 2]]),
+        'stiff_front': (dataclasses.replace(CAR, roll_stiffness_front_share=1.0),
+                        [[XF, T / 2], [XR, T / 2], [XR, -T / 2], [XF, -T / 2]]),
+        'trapezoid': (Vehicle(wheel_y=(0.8, -0.8, 0.7, -0.7), cg_y=0.03),
+                      [[XF, 0.8], [XR, 0.7], [XR, -0.7], [XF, -0.8]]),
+        'tricycle': (Vehicle(wheels=('f', 'rl', 'rr'), wheel_x=(2.0, 0.0, 0.0),
+                             wheel_y=(0.0, 0.6, -0.6), wheel_radius=(0.25,) * 3,
+                             wheel_joints=('jf', 'jl', 'jr'), steer_joints=('sf', '', ''),
+                             cg_x=0.7, cg_height=0.3, mass=300.0),
+                     [[2.0, 0.0], [0.0, 0.6], [0.0, -0.6]]),
+    }[layout]
+    rng = np.random.default_rng(7)
+    ax, ay = rng.uniform(-60, 60, 20000), rng.uniform(-60, 60, 20000)
+    s = _states(car, vx=10.0, ax=ax, ay=ay)
+    h_g = car.cg_height / car.gravity
+    p = np.c_[car.cg_x - ax * h_g, car.cg_y - ay * h_g]
+    expected = _nearest_on_polygon(np.array(polygon, dtype=float), p)
+    w = s.fz / (car.mass * car.gravity)
+    centroid = np.c_[w @ np.array(car.wheel_x), w @ np.array(car.wheel_y)]
+    np.testing.assert_allclose(centroid, expected, atol=1e-12)
+    np.testing.assert_allclose(w.sum(axis=1), 1.0, rtol=1e-14)
+    assert np.all(w >= 0.0)
+    moved = np.hypot(*(expected - p).T) > 1e-9
+    np.testing.assert_array_equal(s.tipping[:, 0], moved)
+    assert 0.5 < moved.mean() < 1.0
+
+
 # --- properties over random states ----------------------------------------------------------
 
 @settings(max_examples=300, deadline=None)
