@@ -288,11 +288,18 @@ def main() -> None:
           f'rate, {os.cpu_count()} cores')
     dynamics_modes: list[str | None] = (
         ['steady', 'relaxation'] if args.dynamics == 'both' else [args.dynamics])
-    for executor, dynamics in [(e, d) for e in executors for d in dynamics_modes]:
+    configs = [(e, d) for e in executors for d in dynamics_modes]
+    # repeats interleaved (steady, relaxation, steady, ...): a load that comes and goes on
+    # the machine then hits both alike
+    results: dict[tuple[str, str | None], list[list[dict[str, float]]]] = {
+        c: [] for c in configs}
+    for _ in range(args.repeat):
+        for executor, dynamics in configs:
+            results[(executor, dynamics)].append(run_executor(
+                executor, args.rates, args.duration, args.patch_decimation,
+                dynamics if executor != 'baseline' else None))
+    for (executor, dynamics), runs in results.items():
         label = executor + (f'/{dynamics}' if dynamics else '')
-        runs = [run_executor(executor, args.rates, args.duration, args.patch_decimation,
-                             dynamics if executor != 'baseline' else None)
-                for _ in range(args.repeat)]
         for rows in runs:
             clean = [r['rate'] for r in rows if r['lost'] == 0]
             best = max(clean) if clean else None
