@@ -14,6 +14,7 @@ Also: ``--map`` with a JointState element by joint name and a scale.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import signal
 import subprocess
@@ -50,6 +51,9 @@ from tyre_ros.replay.output import write_bag as write_replay_bag  # noqa: E402
 from tyre_ros.replay.vehicle import find_topics, run_vehicle_replay  # noqa: E402
 
 NS = '/test_vehicle_rec'
+#: stamps of the bad-input phase after the bag (bag: T0 .. T0 + 1.99 s)
+BAD = {name: T0 + 3_000_000_000 + i * 10_000_000
+       for i, name in enumerate(('nan', 'steer', 'lengths', 'good', 'lengths2', 'final'))}
 WHEELS = ('fl', 'fr', 'rl', 'rr')
 TOPICS = {'/imu': Imu, '/odom': Odometry, '/joint_states': JointState}
 
@@ -83,6 +87,9 @@ class VehicleTester:
         self.wrenches: dict[str, dict[int, tuple[float, ...]]] = defaultdict(dict)
         self.vehicle: dict[int, tuple[float, ...]] = {}
         self.patches: dict[str, dict[int, dict[str, str]]] = defaultdict(dict)
+        self.diagnostics: list[DiagnosticArray] = []
+        self.diag_sub = self.node.create_subscription(DiagnosticArray, '/diagnostics',
+                                                      self.diagnostics.append, RELIABLE)
         self.subs = [self.node.create_subscription(
             WrenchStamped, f'{NS}/vehicle_wrench',
             lambda m: self.vehicle.__setitem__(stamp_ns(m), values_of(m)), RELIABLE)]
@@ -132,7 +139,67 @@ def drive(t: VehicleTester, bag_path: Path) -> None:
             t.pubs[topic].publish(raw)
         stamp = T0 + k * 10_000_000
         assert t.spin_until(lambda s=stamp: s in t.vehicle and all(
-            s in t.patches[w] for w in WHEELS), 20.0), f'tick {k}'
+            s in t.patches[w] and s in t.wrenches[w] for w in WHEELS), 20.0), f'tick {k}'
+    bad_inputs(t, ticks[-1])
+
+
+def bad_inputs(t: VehicleTester, last: list[tuple[str, bytes]]) -> None:
+    """After the bag: a NaN twist, a steer angle beyond 90 deg on fl, velocity and name
+    lists of different lengths, a JointState without the vehicle's joints, then a good
+    tick; every answer is waited for (outputs of one topic arrive in order)."""
+    odom = deserialize_message(dict(last)['/odom'], Odometry)
+    js = deserialize_message(dict(last)['/joint_states'], JointState)
+    imu = deserialize_message(dict(last)['/imu'], Imu)   # sent too: a stale IMU withholds
+    steer_fl = list(js.name).index(Vehicle().steer_joints[0])
+
+    def send(stamp: int, vx: float, names: list[str], position: list[float],
+             velocity: list[float]) -> None:
+        from rclpy.serialization import serialize_message
+        imu.header.stamp.sec, imu.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+        t.pubs['/imu'].publish(serialize_message(imu))
+        o, j = Odometry(), JointState()
+        o.header = odom.header
+        o.child_frame_id = odom.child_frame_id
+        o.twist = odom.twist
+        o.twist.twist.linear.x = vx
+        j.name, j.position, j.velocity = names, position, velocity
+        for m in (o, j):
+            m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+        t.pubs['/odom'].publish(serialize_message(o))
+        t.pubs['/joint_states'].publish(serialize_message(j))
+
+    names, pos, vel = list(js.name), list(js.position), list(js.velocity)
+    send(BAD['nan'], math.nan, names, pos, vel)
+    steered = list(pos)
+    steered[steer_fl] = math.radians(100.0)
+    send(BAD['steer'], 10.0, names, steered, vel)
+    assert t.spin_until(lambda: all(BAD['steer'] in t.wrenches[w] for w in ('fr', 'rl', 'rr'))
+                        and BAD['steer'] in t.patches['rr'], 20.0), 'steer tick'
+
+    def named() -> bool:
+        for arr in t.diagnostics:
+            for st in arr.status:
+                if st.name == 'tyre_node: fl' and 'front_left_steer_joint' in st.message:
+                    return True
+        return False
+    assert t.spin_until(named, 10.0), 'no diagnostic naming the steer joint'
+    send(BAD['lengths'], 10.0, names, pos, vel[:3])      # velocities ignored: no tick
+    send(BAD['lengths'] + 1, 10.0, ['unrelated_joint'], [0.0], [1.0])
+    send(BAD['good'], 10.0, names, pos, vel)
+    assert t.spin_until(lambda: BAD['good'] in t.vehicle and all(
+        BAD['good'] in t.patches[w] and BAD['good'] in t.wrenches[w] for w in WHEELS),
+        20.0), 'good tick after bad input'
+
+    def mismatch() -> bool:
+        return any('velocity has 3 entries' in kv.value for arr in t.diagnostics
+                   for st in arr.status for kv in st.values)
+    t.diagnostics.clear()
+    send(BAD['lengths2'], 10.0, names, pos, vel[:3])
+    assert t.spin_until(mismatch, 10.0), 'no diagnostic for the mismatched lists'
+    send(BAD['final'], 10.0, names, pos, vel)
+    assert t.spin_until(lambda: BAD['final'] in t.vehicle and all(
+        BAD['final'] in t.patches[w] and BAD['final'] in t.wrenches[w] for w in WHEELS),
+        20.0), 'final tick'
 
 
 def _restamped(topic: str, raw: bytes, stamp: int) -> bytes:
@@ -170,6 +237,18 @@ def bag_stamps() -> list[int]:
     return [T0 + k * 10_000_000 for k in range(200)]
 
 
+def test_live_bad_inputs(live: Live) -> None:
+    """The bad-input phase: nothing from the NaN twist, fl alone missing at the steer
+    tick (no vehicle wrench), nothing from the mismatched lists, then normal ticks."""
+    for w in WHEELS:
+        assert BAD['nan'] not in live.wrenches[w]
+        assert BAD['lengths'] not in live.wrenches[w]
+        assert BAD['good'] in live.wrenches[w] and BAD['final'] in live.wrenches[w]
+        assert (BAD['steer'] in live.wrenches[w]) == (w != 'fl')
+    assert BAD['steer'] not in live.vehicle and BAD['nan'] not in live.vehicle
+    assert 'Traceback' not in live.stderr
+
+
 def test_live_outputs_follow_the_kinematics(live: Live) -> None:
     """Every tick answered, stamped with the bag's header stamp; the loads are the
     kinematics' loads and sum to m g."""
@@ -204,7 +283,10 @@ def test_recording_replays_bit_for_bit(live: Live, tmp_path: Path) -> None:
                        for w in WHEELS}
     assert replay.recorded_parameters and replay.vehicle == Vehicle()
     assert comparison.identical, comparison.text()
-    assert all(c.recorded == 201 for c in comparison.wheels)   # warm-up + 200 ticks
+    # warm-up + 200 ticks + the good ticks of the bad-input phase (+ the steer tick for
+    # the wheels other than fl)
+    assert {c.wheel: c.recorded for c in comparison.wheels} == {
+        'fl': 203, 'fr': 204, 'rl': 204, 'rr': 204}
     assert replay.wrench_t_ns.tolist() == rec_t.tolist()
     assert np.array_equal(replay.wrench, rec_v)
     # the replay's patches decode to the node's (with the derived wheel states)
@@ -247,7 +329,7 @@ def test_cli_replay(live: Live, tmp_path: Path) -> None:
     ok = cli('replay', str(live.recording), '--out', str(tmp_path / 'same'), '--compare')
     assert ok.returncode == 0, ok.stderr
     assert 'replay reproduces the recorded wrenches exactly' in ok.stderr
-    assert f'{NS}/vehicle_wrench: 201' in ok.stderr
+    assert f'{NS}/vehicle_wrench: 203' in ok.stderr
     car = Vehicle()
     vehicle_yaml = tmp_path / 'vehicle.yaml'
     vehicle_yaml.write_text(yaml.safe_dump({'vehicle': {
