@@ -16,6 +16,7 @@ import os
 import random
 import re
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -121,6 +122,58 @@ def test_fuzzed_recordings_through_bag_info_and_replay(recording: Path, tmp_path
         tally['reported' if lost else 'intact'] += 1
     print(f'{CASES} fuzzed recordings through bag-info and replay: {tally}')
     assert tally['reported'] >= CASES // 5
+
+
+def zero_crcs(data: bytes) -> bytes:
+    """The same file with every chunk CRC and the summary CRC 0 ("not computed"), so that
+    damage reaches the record parsers instead of being caught by a CRC."""
+    out = bytearray(data)
+    for pos, op, _ in records(data):
+        if op == 0x06:
+            struct.pack_into('<I', out, pos + 9 + 24, 0)
+    struct.pack_into('<I', out, len(out) - 8 - 4, 0)
+    return bytes(out)
+
+
+def test_fuzzed_recordings_without_crcs(tmp_path: Path, capsys: pytest.CaptureFixture[str]
+                                        ) -> None:
+    """Uncompressed chunks without CRCs: flipped bytes reach every parser (and may change
+    values, which no reader can notice), but never crash a tool."""
+    with BagWriter(tmp_path / 'rec', chunk_size=2048, compression='none') as writer:
+        for name in INPUTS:
+            writer.add_topic(f'{NS}/fl/{name}', 'std_msgs/msg/Float64')
+        for i in range(60):
+            for k, name in enumerate(INPUTS):
+                writer.write(f'{NS}/fl/{name}', f64(1.0 + i), T0 + i * TICK_NS + k)
+    data = zero_crcs(next((tmp_path / 'rec').glob('*.mcap')).read_bytes())
+    path = tmp_path / 'nocrc.mcap'
+    rng = random.Random(4)
+    for n, (name, mutated) in enumerate(mutations(data, rng, 30)):
+        path.write_bytes(mutated)
+        for argv in (['bag-info', str(path)],
+                     ['replay', str(path), '--out', str(tmp_path / f'o{n}')]):
+            rc, _, err = cli(capsys, *argv)
+            assert rc in (0, 2) and len(errors_of(err)) == rc // 2, (name, argv, err)
+
+
+def test_a_log_time_beyond_int64_is_a_skip_not_an_overflow(tmp_path: Path,
+                                                           capsys: pytest.CaptureFixture[str]
+                                                           ) -> None:
+    """Found by the fuzzing above: a message log time >= 2^63 (MCAP stores uint64) made
+    the replay's int64 arrays overflow."""
+    with BagWriter(tmp_path / 'rec', chunk_size=256, compression='none') as writer:
+        for name in INPUTS:
+            writer.add_topic(f'{NS}/fl/{name}', 'std_msgs/msg/Float64')
+        for i in range(40):
+            for k, name in enumerate(INPUTS):
+                writer.write(f'{NS}/fl/{name}', f64(1.0 + i), T0 + i * TICK_NS + k)
+    mcap = next((tmp_path / 'rec').glob('*.mcap'))
+    data = bytearray(zero_crcs(mcap.read_bytes()))
+    at = data.index(struct.pack('<Q', T0 + 20 * TICK_NS + 2))
+    data[at + 7] |= 0x80                      # that message's log time now >= 2^63
+    mcap.write_bytes(bytes(data))
+    rc, _, err = cli(capsys, 'replay', str(tmp_path / 'rec'), '--out', str(tmp_path / 'o'))
+    assert rc == 0 and 'beyond the int64 range' in err and 'skipped' in err, err
 
 
 def test_fuzzed_recordings_in_subprocesses_print_no_traceback(recording: Path,

@@ -55,6 +55,7 @@ RECORD_PREFIX = 9  #: opcode (1) + length (8)
 FOOTER_SIZE = RECORD_PREFIX + 20
 CHUNK_FIXED = 8 + 8 + 8 + 4 + 4 + 8  #: chunk body without compression name and records
 MESSAGE_HEADER = 2 + 4 + 8 + 8
+MAX_TIME_NS = 2 ** 63 - 1  #: ROS times are int64 nanoseconds
 COMPRESSIONS = ('', 'zstd', 'lz4')
 #: no zstd frame expands more than this (a block yields at most 128 KiB from >= 4 bytes)
 MAX_ZSTD_RATIO = 1 << 16
@@ -338,6 +339,9 @@ def _message_header(body: memoryview, where: str = '') -> tuple[int, int, int, i
     cid = _U16.unpack(body[0:2])[0]
     seq = _U32.unpack(body[2:6])[0]
     log_time, pub_time = struct.unpack('<QQ', body[6:22])
+    if log_time > MAX_TIME_NS:
+        raise BagError(f'message log time {log_time} ns is beyond the int64 range of ROS '
+                       'times', source=where or None)
     return cid, seq, log_time, pub_time
 
 
