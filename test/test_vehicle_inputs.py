@@ -4,6 +4,7 @@ hand, per-input timeouts, and a node in this process fed good and bad vehicle me
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Iterator
 from typing import Any
 
@@ -87,6 +88,10 @@ def test_decoders_agree_with_rclpy() -> None:
         assert j.velocity == tuple(ref.velocity) and j.effort == ()
     i = decode_imu(imu(2 * S + 1, -3.5, 1.25))
     assert i == (2 * S + 1, 'imu_link', -3.5, 1.25, 9.8)
+    # big-endian CDR (another DDS vendor could send it): built by hand
+    body = (struct.pack('>iII', 7, 8, 2) + b'a\x00' + b'\x00\x00'
+            + struct.pack('>25d', *[0.0] * 25) + struct.pack('>3d', 1.5, -2.5, 9.0))
+    assert decode_imu(b'\x00\x00\x00\x00' + body) == (7 * S + 8, 'a', 1.5, -2.5, 9.0)
     with pytest.raises(ValueError, match='truncated'):
         decode_odometry(odom(0, 1.0)[:100])
     with pytest.raises(ValueError):

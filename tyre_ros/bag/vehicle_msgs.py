@@ -60,99 +60,90 @@ def _endian(raw: bytes, what: str) -> str:
     raise ValueError(f'{what}: unknown CDR encapsulation 0x{raw[0]:02x}{raw[1]:02x}')
 
 
-class _Cursor:
-    """Reads aligned primitives from one CDR body."""
-
-    __slots__ = ('end', 'pos', 'raw', 'what')
-
-    def __init__(self, raw: bytes, endian: str, what: str) -> None:
-        self.raw = raw
-        self.pos = 0
-        self.end = endian
-        self.what = what
-
-    def _need(self, offset: int, size: int) -> int:
-        start = _HEAD + offset
-        if start + size > len(self.raw):
-            raise ValueError(f'{self.what} truncated: {len(self.raw)} bytes, field at byte '
-                             f'{start} needs {size}')
-        return start
-
-    def u32(self) -> int:
-        pos = self.pos + (-self.pos % 4)
-        start = self._need(pos, 4)
-        self.pos = pos + 4
-        return int(struct.unpack_from(self.end + 'I', self.raw, start)[0])
-
-    def i32(self) -> int:
-        pos = self.pos + (-self.pos % 4)
-        start = self._need(pos, 4)
-        self.pos = pos + 4
-        return int(struct.unpack_from(self.end + 'i', self.raw, start)[0])
-
-    def doubles(self, count: int) -> tuple[float, ...]:
-        if not count:
-            return ()
-        pos = self.pos + (-self.pos % 8)
-        start = self._need(pos, 8 * count)
-        self.pos = pos + 8 * count
-        return struct.unpack_from(f'{self.end}{count}d', self.raw, start)
-
-    def skip_doubles(self, count: int) -> None:
-        pos = self.pos + (-self.pos % 8)
-        self._need(pos, 8 * count)
-        self.pos = pos + 8 * count
-
-    def string(self) -> str:
-        length = self.u32()
-        start = self._need(self.pos, length)
-        self.pos += length
-        if length == 0:
-            return ''
-        return self.raw[start:start + length - 1].decode('utf-8', errors='replace')
-
-    def stamp(self) -> int:
-        sec = self.i32()
-        nanosec = self.u32()
-        return sec * _NS + nanosec
-
-    def sequence_length(self, limit: int, name: str) -> int:
-        count = self.u32()
-        if count > limit:
-            raise ValueError(f'{self.what}: {name} claims {count} elements, more than the '
-                             f'{limit} the message can hold')
-        return count
+def _string_at(raw: bytes, end: str, pos: int, what: str) -> tuple[str, int]:
+    """(text, position after it) of the CDR string whose length field is at body offset
+    ``pos`` (already 4-aligned)."""
+    start = _HEAD + pos
+    if start + 4 > len(raw):
+        raise ValueError(f'{what} truncated: {len(raw)} bytes, string at byte {start}')
+    (length,) = struct.unpack_from(end + 'I', raw, start)
+    stop = start + 4 + length
+    if stop > len(raw):
+        raise ValueError(f'{what} truncated: {len(raw)} bytes, a string of {length} bytes '
+                         f'at byte {start}')
+    text = raw[start + 4:stop - 1].decode('utf-8', errors='replace') if length else ''
+    return text, pos + 4 + length
 
 
 def decode_odometry(raw: bytes) -> OdometryData:
     """Stamp, frames and (twist.linear.x, twist.linear.y, twist.angular.z)."""
-    c = _Cursor(raw, _endian(raw, 'Odometry'), 'Odometry')
-    stamp = c.stamp()
-    frame = c.string()
-    child = c.string()
-    c.skip_doubles(7 + 36)            # pose.pose (position, orientation), pose.covariance
-    lx, ly, _lz, _ax, _ay, az = c.doubles(6)
-    return OdometryData(stamp, frame, child, lx, ly, az)
+    end = _endian(raw, 'Odometry')
+    sec, nanosec = struct.unpack_from(end + 'iI', raw, _HEAD)
+    frame, pos = _string_at(raw, end, 8, 'Odometry')
+    child, pos = _string_at(raw, end, pos + (-pos % 4), 'Odometry')
+    # pose.pose (position, orientation: 7 doubles) and pose.covariance (36), then the twist
+    pos += -pos % 8
+    start = _HEAD + pos + 43 * 8
+    if start + 48 > len(raw):
+        raise ValueError(f'Odometry truncated: {len(raw)} bytes, twist at byte {start} '
+                         'needs 48')
+    lx, ly, _lz, _ax, _ay, az = struct.unpack_from(end + '6d', raw, start)
+    return OdometryData(sec * _NS + nanosec, frame, child, lx, ly, az)
+
+
+def _doubles_at(raw: bytes, end: str, pos: int, what: str,
+                name: str) -> tuple[tuple[float, ...], int]:
+    """(values, position after them) of the float64 sequence whose length is at ``pos``."""
+    pos += -pos % 4
+    start = _HEAD + pos
+    if start + 4 > len(raw):
+        raise ValueError(f'{what} truncated: {len(raw)} bytes, {name} at byte {start}')
+    (count,) = struct.unpack_from(end + 'I', raw, start)
+    pos += 4
+    if not count:
+        return (), pos
+    pos += -pos % 8
+    start = _HEAD + pos
+    if start + 8 * count > len(raw):
+        raise ValueError(f'{what} truncated or corrupt: {name} claims {count} values, '
+                         f'{len(raw)} bytes in all')
+    return struct.unpack_from(f'{end}{count}d', raw, start), pos + 8 * count
 
 
 def decode_joint_state(raw: bytes) -> JointStateData:
     """Stamp, names and the position, velocity and effort sequences (lengths as sent)."""
-    c = _Cursor(raw, _endian(raw, 'JointState'), 'JointState')
-    stamp = c.stamp()
-    c.string()                         # frame_id
-    limit = len(raw)
-    names = tuple(c.string() for _ in range(c.sequence_length(limit // 4, 'name')))
-    position = c.doubles(c.sequence_length(limit // 8, 'position'))
-    velocity = c.doubles(c.sequence_length(limit // 8, 'velocity'))
-    effort = c.doubles(c.sequence_length(limit // 8, 'effort'))
-    return JointStateData(stamp, names, position, velocity, effort)
+    what = 'JointState'
+    end = _endian(raw, what)
+    sec, nanosec = struct.unpack_from(end + 'iI', raw, _HEAD)
+    _, pos = _string_at(raw, end, 8, what)             # frame_id
+    pos += -pos % 4
+    if _HEAD + pos + 4 > len(raw):
+        raise ValueError(f'{what} truncated: {len(raw)} bytes, name at byte {_HEAD + pos}')
+    (count,) = struct.unpack_from(end + 'I', raw, _HEAD + pos)
+    if count > len(raw) // 4:
+        raise ValueError(f'{what}: name claims {count} elements, more than the message can '
+                         'hold')
+    pos += 4
+    names = []
+    for _ in range(count):
+        pos += -pos % 4
+        text, pos = _string_at(raw, end, pos, what)
+        names.append(text)
+    position, pos = _doubles_at(raw, end, pos, what, 'position')
+    velocity, pos = _doubles_at(raw, end, pos, what, 'velocity')
+    effort, pos = _doubles_at(raw, end, pos, what, 'effort')
+    return JointStateData(sec * _NS + nanosec, tuple(names), position, velocity, effort)
 
 
 def decode_imu(raw: bytes) -> ImuData:
     """Stamp, frame and linear acceleration."""
-    c = _Cursor(raw, _endian(raw, 'Imu'), 'Imu')
-    stamp = c.stamp()
-    frame = c.string()
-    c.skip_doubles(4 + 9 + 3 + 9)      # orientation (+cov), angular velocity (+cov)
-    ax, ay, az = c.doubles(3)
-    return ImuData(stamp, frame, ax, ay, az)
+    end = _endian(raw, 'Imu')
+    sec, nanosec = struct.unpack_from(end + 'iI', raw, _HEAD)
+    frame, pos = _string_at(raw, end, 8, 'Imu')
+    pos += -pos % 8
+    start = _HEAD + pos + (4 + 9 + 3 + 9) * 8   # orientation, angular velocity (+ cov.)
+    if start + 24 > len(raw):
+        raise ValueError(f'Imu truncated: {len(raw)} bytes, linear_acceleration at byte '
+                         f'{start} needs 24')
+    ax, ay, az = struct.unpack_from(end + '3d', raw, start)
+    return ImuData(sec * _NS + nanosec, frame, ax, ay, az)

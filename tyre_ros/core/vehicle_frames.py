@@ -61,10 +61,19 @@ def wheel_wrench_in_base(x: float, y: float, steer: float, w: Wrench) -> Wrench:
 
 def vehicle_wrench(wheel_x: Sequence[float], wheel_y: Sequence[float],
                    steer: Sequence[float], wrenches: Sequence[Wrench]) -> Wrench:
-    """The sum of the tyre wrenches in the base frame, about the base-frame origin."""
-    total = [0.0] * 6
+    """The sum of the tyre wrenches in the base frame, about the base-frame origin (the
+    terms of ``wheel_wrench_in_base``, summed in wheel order)."""
+    sfx = sfy = sfz = smx = smy = smz = 0.0
+    cos, sin = math.cos, math.sin
     for x, y, d, w in zip(wheel_x, wheel_y, steer, wrenches, strict=True):
-        b = wheel_wrench_in_base(float(x), float(y), float(d), w)
-        for k in range(6):
-            total[k] += b[k]
-    return Wrench(*total)
+        c, s = cos(d), sin(d)
+        fx = c * w[0] - s * w[1]
+        fy = s * w[0] + c * w[1]
+        fz = w[2]
+        sfx += fx
+        sfy += fy
+        sfz += fz
+        smx += c * w[3] - s * w[4] + y * fz
+        smy += s * w[3] + c * w[4] - x * fz
+        smz += w[5] + x * fy - y * fx
+    return Wrench(sfx, sfy, sfz, smx, smy, smz)
