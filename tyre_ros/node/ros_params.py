@@ -339,6 +339,14 @@ def check_setting(name: str, value: Any) -> Any:
         return check_frame_id_template(name, value)
     if name == 'wheels':
         return check_wheels(name, value)
+    if name == 'qos.transient_local':
+        if not isinstance(value, str):
+            raise TyreModelError(f'value {value!r} is not a string', key=name)
+        unknown = [n.strip() for n in value.split(',')
+                   if n.strip() and n.strip() not in TIMEOUT_INPUT_NAMES]
+        if unknown:
+            raise TyreModelError(f'value {value!r}: {", ".join(map(repr, unknown))} not an '
+                                 f'input; inputs: {", ".join(TIMEOUT_INPUT_NAMES)}', key=name)
     return value
 
 
