@@ -74,6 +74,8 @@ TRANSIENT_FIELDS: Final[tuple[str, ...]] = (
     'slip_transient', 'alpha_transient', 'sigma_x', 'sigma_y')
 
 _NAN: Final = math.nan
+#: tuple.__new__: builds a NamedTuple without its Python-level __new__ (hot path)
+_new_state: Final = tuple.__new__
 
 
 class TransientStatus(enum.IntEnum):
@@ -603,7 +605,7 @@ def step_transient(model: TyreModel, state: TransientState, *, dt: ArrayLike, vx
                                 pressure=None if pressure is None else shaped(pr_l),
                                 path=path)
     model_status = steady.status
-    if model_status.any():
+    if model_status.tobytes().strip(b'\x00'):  # any non-zero status (cheapest test)
         # the model is the judge of its inputs: where it gives NaN forces for a wheel that
         # passed the checks above (a domain limit of its own), that wheel keeps its state
         fx_flat = steady.fx.ravel().tolist()
@@ -620,7 +622,7 @@ def step_transient(model: TyreModel, state: TransientState, *, dt: ArrayLike, vx
         status = status.reshape(shape)
     new = table[:2].copy()
     result = TransientResult(steady, table[0], table[2], table[3], table[4], status)
-    return result, TransientState(new[0], new[1])
+    return result, _new_state(TransientState, (new[0], new[1]))
 
 
 def relaxation_lengths(model: TyreModel, *, vx: ArrayLike, slip: ArrayLike, alpha: ArrayLike,
