@@ -330,6 +330,11 @@ def test_cli_replay(live: Live, tmp_path: Path) -> None:
     assert ok.returncode == 0, ok.stderr
     assert 'replay reproduces the recorded wrenches exactly' in ok.stderr
     assert f'{NS}/vehicle_wrench: 203' in ok.stderr
+    assert 'vehicle_wrench: recorded 203, replayed 203, identical 203: identical' in ok.stderr
+    heavy = cli('replay', str(live.recording), '--out', str(tmp_path / 'heavy'), '--compare',
+                '--set', 'mu_x0=0.8')
+    assert heavy.returncode == 1, heavy.stderr
+    assert 'replay differs from the recording' in heavy.stderr
     car = Vehicle()
     vehicle_yaml = tmp_path / 'vehicle.yaml'
     vehicle_yaml.write_text(yaml.safe_dump({'vehicle': {

@@ -365,3 +365,34 @@ def add_vehicle_options(parser: Any) -> None:
                        help='sensor_msgs/JointState topic (default: the one in the bag)')
     group.add_argument('--imu-topic', metavar='TOPIC',
                        help='sensor_msgs/Imu topic (default: the one in the bag, if any)')
+
+
+@dataclass(frozen=True)
+class VehicleWrenchComparison:
+    recorded: int
+    replayed: int
+    identical: int   #: recorded messages with a replayed one of the same stamp and values
+
+    @property
+    def same(self) -> bool:
+        return self.recorded == self.replayed == self.identical
+
+    def text(self) -> str:
+        verdict = 'identical' if self.same else 'differs'
+        return (f'vehicle_wrench: recorded {self.recorded}, replayed {self.replayed}, '
+                f'identical {self.identical}: {verdict}')
+
+
+def compare_vehicle_wrench(bag: Bag, replay: engine.Replay) -> VehicleWrenchComparison | None:
+    """The replayed ``vehicle_wrench`` against the one recorded in ``bag`` (None when the
+    replay is not a vehicle replay or the bag has none)."""
+    from tyre_ros.replay.compare import pair_in_order, recorded_wrenches
+    if not isinstance(replay, VehicleReplay):
+        return None
+    topic = f'{replay.layout.namespace}/vehicle_wrench'
+    if topic not in bag.topics:
+        return None
+    stamps, values = recorded_wrenches(bag, topic)
+    pairs = pair_in_order(replay.wrench_t_ns.tolist(), stamps.tolist())
+    same = sum(int(np.array_equal(replay.wrench[i], values[j])) for i, j in pairs)
+    return VehicleWrenchComparison(int(stamps.size), int(replay.wrench_t_ns.size), same)

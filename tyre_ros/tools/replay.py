@@ -19,7 +19,12 @@ from tyre_ros.replay.compare import compare_with_recorded
 from tyre_ros.replay.engine import Replay, run_replay
 from tyre_ros.replay.inputs import resolve
 from tyre_ros.replay.output import write_bag, write_csv
-from tyre_ros.replay.vehicle import add_vehicle_options, replay_from_args, wants_vehicle
+from tyre_ros.replay.vehicle import (
+    add_vehicle_options,
+    compare_vehicle_wrench,
+    replay_from_args,
+    wants_vehicle,
+)
 from tyre_ros.tools.common import (add_model_options, add_strict_option, check_writable_dir,
                                    check_writable_file, guarded_file, report_skips)
 from tyre_ros.tools.progress import Progress
@@ -119,6 +124,7 @@ def run(args: argparse.Namespace) -> int:
             return 1  # --strict: part of the bag was unreadable; nothing written
         skipped = bag.skip_summary()
         report = compare_with_recorded(bag, replay) if args.compare else None
+        vehicle_report = compare_vehicle_wrench(bag, replay) if args.compare else None
     counts = write_bag(replay, args.out)
     print(f'tyre-ros replay: {replay.samples} wheel samples from {args.bag} '
           f'({", ".join(layout.wheels)}; publish_on={replay.policy}; '
@@ -138,5 +144,8 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
     if report is not None:
         print(report.text(), file=sys.stderr)
-        return 0 if report.identical else 1
+        if vehicle_report is not None:
+            print(vehicle_report.text(), file=sys.stderr)
+        return 0 if report.identical and (vehicle_report is None or vehicle_report.same) \
+            else 1
     return 0
