@@ -399,3 +399,15 @@ def test_contact_frames_on_tf(node: TyreNode) -> None:
         assert (tr.x, tr.y, tr.z) == (x, y, 0.0)
         assert (q.x, q.y) == (0.0, 0.0)
         assert 2.0 * math.atan2(q.z, q.w) == pytest.approx(d, abs=1e-15)
+
+
+def test_bad_vehicle_parameter_stops_start_up_naming_the_key() -> None:
+    from tyre_ros.core.errors import TyreModelError
+    context = Context()
+    rclpy.init(context=context, args=['tyre_node', '--ros-args', '--params-file', str(PARAMS),
+                                      '-p', 'inputs:=vehicle', '-p', 'vehicle.mass:=-5.0'])
+    try:
+        with pytest.raises(TyreModelError, match=r'vehicle\.mass'):
+            TyreNode(context=context)
+    finally:
+        rclpy.try_shutdown(context=context)
