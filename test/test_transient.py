@@ -524,6 +524,8 @@ def test_result_forwards_the_steady_result(kind: str, mf: TyreModel,
         assert result.reasons() == ['ok'] * 3
     with pytest.raises(AttributeError):
         result.no_such_field  # noqa: B018
+    assert 'fx' in dir(result) and 'sigma_x' in dir(result)
+    assert 'slip_transient=' in repr(result)
 
 
 @pytest.mark.parametrize('kind', ['brush', 'magic_formula'])

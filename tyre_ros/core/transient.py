@@ -196,6 +196,15 @@ class TransientResult:
     def status(self) -> npt.NDArray[np.uint8]:
         return self.steady.status
 
+    def __repr__(self) -> str:
+        return (f'TransientResult(slip_transient={self.slip_transient!r}, '
+                f'alpha_transient={self.alpha_transient!r}, sigma_x={self.sigma_x!r}, '
+                f'sigma_y={self.sigma_y!r}, transient_status={self.transient_status!r}, '
+                f'steady={self.steady!r})')
+
+    def __dir__(self) -> list[str]:
+        return sorted(set(super().__dir__()) | set(dir(self.steady)))
+
     def __getattr__(self, name: str) -> Any:
         # only called for names that are not slots or properties: the steady result's
         if name == 'steady' or name.startswith('__'):
@@ -251,7 +260,7 @@ StiffnessFn = Callable[[float, float, float, float], 'tuple[float, float, float]
 def _brush_stiffness(p: BrushParams) -> StiffnessFn:
     """``brush_slip_stiffness`` with the parameters bound (the hot path)."""
     r0 = p.unloaded_radius
-    inv_cz = 1.0 / p.vertical_stiffness
+    cz = p.vertical_stiffness
     cpy0, k1, fz1 = p.cpy0, p.cpy_load_gradient, p.cpy_reference_load
     cpx = p.cpx
     mx0, my0 = p.mu_x0, p.mu_y0
@@ -264,7 +273,7 @@ def _brush_stiffness(p: BrushParams) -> StiffnessFn:
                   fz: float) -> tuple[float, float, float] | None:
         if fz <= 0.0:
             return 0.0, 0.0, 0.0
-        dz = fz * inv_cz
+        dz = fz / cz   # as brush._scalar: a is its contact_half_length, bit for bit
         if dz >= r0:
             return None
         cpy = cpy0 + k1 * (fz - fz1)
@@ -275,9 +284,9 @@ def _brush_stiffness(p: BrushParams) -> StiffnessFn:
         # sliding direction (cb, sb) = (s, ta)/n; partial derivatives _s: d/ds, _t: d/dta
         n = hypot(s, ta)
         if n > 0.0:
-            cb, sb = s / n, ta / n
-            dcb_s, dcb_t = sb * sb / n, -cb * sb / n
-            dsb_t = cb * cb / n
+            inv_n = 1.0 / n
+            cb, sb = s * inv_n, ta * inv_n
+            dcb_s, dcb_t, dsb_t = sb * sb * inv_n, -cb * sb * inv_n, cb * cb * inv_n
         else:
             cb, sb = 1.0, 0.0
             dcb_s = dcb_t = dsb_t = 0.0
@@ -285,9 +294,11 @@ def _brush_stiffness(p: BrushParams) -> StiffnessFn:
         gx, gy = cpx * s, cpy * ta
         th = hypot(gx, gy)
         if th > 0.0:
-            ct, st = gx / th, gy / th
-            dct_s, dct_t = cpx * st * st / th, -cpy * ct * st / th
-            dst_s, dst_t = -cpx * ct * st / th, cpy * ct * ct / th
+            inv_th = 1.0 / th
+            ct, st = gx * inv_th, gy * inv_th
+            cst = ct * st * inv_th
+            dct_s, dct_t = cpx * st * st * inv_th, -cpy * cst
+            dst_s, dst_t = -cpx * cst, cpy * ct * ct * inv_th
         else:
             ct, st = 1.0, 0.0
             dct_s = dct_t = dst_s = dst_t = 0.0
