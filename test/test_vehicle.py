@@ -19,6 +19,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tyre_ros.config import load_vehicle
+from tyre_ros.core import vehicle as vehicle_module
 from tyre_ros.core.conventions import Status
 from tyre_ros.core.errors import TyreModelError
 from tyre_ros.core.vehicle import (
@@ -563,13 +564,18 @@ def _random_inputs(n: int, seed: int = 1) -> dict[str, np.ndarray]:
     return inputs
 
 
-def test_vectorised_equals_per_sample_bit_for_bit() -> None:
-    """The replay calls once for all samples, the node once per sample: same bits."""
-    inputs = _random_inputs(400)
+def test_vectorised_equals_per_sample_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The replay may call once for all samples, the node calls once per sample: same bits,
+    also across the chunks of a large call and against one unchunked call."""
+    n = 5000                                       # three chunks of CHUNK_ROWS = 2048
+    inputs = _random_inputs(n)
+    for i in (2047, 2048, 4095, 4096):             # bad samples on the chunk boundaries
+        inputs['wheel_speed'][i, i % 4] = np.nan
     batch = wheel_states(CAR, **inputs)
-    assert batch.fz.shape == (400, 4) and batch.status.shape == (400, 4)
+    assert batch.fz.shape == (n, 4) and batch.status.shape == (n, 4)
     assert batch.tipping.any() and (batch.fz == 0).any()      # lifted wheels are covered
-    for i in range(400):
+    rows = sorted({*range(0, 300), *range(2040, 2056), *range(4090, 4100), n - 1})
+    for i in rows:
         one = wheel_states(CAR, vx=float(inputs['vx'][i]), vy=float(inputs['vy'][i]),
                            yaw_rate=float(inputs['yaw_rate'][i]), ax=float(inputs['ax'][i]),
                            ay=float(inputs['ay'][i]),
@@ -578,6 +584,10 @@ def test_vectorised_equals_per_sample_bit_for_bit() -> None:
         for name in WHEEL_FIELDS:
             np.testing.assert_array_equal(getattr(one, name), getattr(batch, name)[i],
                                           err_msg=f'{name} sample {i}')
+    monkeypatch.setattr(vehicle_module, 'CHUNK_ROWS', 10 * n)
+    whole = wheel_states(CAR, **inputs)
+    for name in WHEEL_FIELDS:
+        np.testing.assert_array_equal(getattr(whole, name), getattr(batch, name), err_msg=name)
 
 
 WHEEL_FIELDS = ('vx', 'slip', 'alpha', 'fz', 'status', 'vy', 'vr', 'steer', 'tipping')

@@ -72,6 +72,8 @@ MAX_WHEELS: Final[int] = 32
 STEER_LIMIT: Final[float] = 0.5 * math.pi
 #: Standard gravity [m/s^2] (the default of ``Vehicle.gravity``).
 STANDARD_GRAVITY: Final[float] = 9.80665
+#: Samples per chunk of a large vectorised call (4 wheels: 8192 values per temporary).
+CHUNK_ROWS: Final[int] = 2048
 #: Load weights above -WEIGHT_EPS are rounding, not a lifted wheel.
 WEIGHT_EPS: Final[float] = 1e-12
 #: Centre-of-pressure residual [m] above which the loads cannot balance the moments.
@@ -656,22 +658,45 @@ def wheel_states(vehicle: Vehicle, *, vx: ArrayLike, vy: ArrayLike, yaw_rate: Ar
     if omega.shape != shape or delta.shape != shape or any(b.ndim for b in body):
         shape = np.broadcast_shapes(bvx.shape, bvy.shape, br.shape, bax.shape, bay.shape,
                                     omega.shape, delta.shape, shape)
+    steer_out = delta.copy() if delta.shape == shape else np.array(np.broadcast_to(delta, shape))
+    rows = shape[0] if len(shape) == 2 else 0
+    if rows <= CHUNK_ROWS:
+        out = _compute(vehicle, shape, body, omega, delta)
+    else:  # many samples: chunks of rows keep the temporaries in cache (same bits)
+        out = (*(np.empty(shape) for _ in range(6)), np.empty(shape, dtype=bool),
+               np.empty(shape, dtype=np.uint8))
+        for start in range(0, rows, CHUNK_ROWS):
+            stop = min(start + CHUNK_ROWS, rows)
+            part = _compute(vehicle, (stop - start, shape[1]),
+                            tuple(_rows(b, start, stop, rows) for b in body),
+                            _rows(omega, start, stop, rows), _rows(delta, start, stop, rows))
+            for whole, piece in zip(out, part, strict=True):
+                whole[start:stop] = piece
+    wvx, slip, alpha, fz, wvy, vr, tipping, status = out
+    return WheelStates(vx=wvx, slip=slip, alpha=alpha, fz=fz, status=status, vy=wvy, vr=vr,
+                       steer=steer_out, tipping=tipping)
+
+
+def _rows(arr: FloatArray, start: int, stop: int, rows: int) -> FloatArray:
+    """Rows ``start:stop`` of an input that has one row per sample; others as they are."""
+    return arr[start:stop] if arr.ndim == 2 and arr.shape[0] == rows else arr
+
+
+def _compute(vehicle: Vehicle, shape: tuple[int, ...], body: Sequence[FloatArray],
+             omega: FloatArray, delta: FloatArray) -> tuple[Any, ...]:
+    """(vx, slip, alpha, fz, vy, vr, tipping, status) of ``shape``."""
     clean = (bool((np.abs(delta) < STEER_LIMIT).all())      # False for NaN and inf too
              and bool(np.isfinite(omega).all()) and all(_finite(b) for b in body))
     if clean:  # the usual case: no errstate, no per-element status work
+        return (*_kinematics(vehicle, shape, body, omega, delta),
+                np.zeros(shape, dtype=np.uint8))
+    with np.errstate(all='ignore'):
         out = _kinematics(vehicle, shape, body, omega, delta)
-        status = np.zeros(shape, dtype=np.uint8)
-    else:
-        with np.errstate(all='ignore'):
-            out = _kinematics(vehicle, shape, body, omega, delta)
-        status = _status(shape, body, omega, delta)
-        bad = status != Status.OK
-        for arr in out[:6]:
-            arr[bad] = np.nan
-    wvx, slip, alpha, fz, wvy, vr, tipping = out
-    steer_out = delta.copy() if delta.shape == shape else np.array(np.broadcast_to(delta, shape))
-    return WheelStates(vx=wvx, slip=slip, alpha=alpha, fz=fz, status=status, vy=wvy, vr=vr,
-                       steer=steer_out, tipping=tipping)
+    status = _status(shape, body, omega, delta)
+    bad = status != Status.OK
+    for arr in out[:6]:
+        arr[bad] = np.nan
+    return (*out, status)
 
 
 def _finite(arr: FloatArray) -> bool:
@@ -770,11 +795,12 @@ def _active_set(lay: _Layout, weights: FloatArray, px: FloatArray,
         rows = np.flatnonzero(negative)
         worst = np.argmin(np.where(active[rows], weights[rows], np.inf), axis=1)
         active[rows, worst] = False
-        masks = (active[rows] * bits).sum(axis=1)
-        for mask in np.unique(masks):
-            c0, cx, cy = lay.solver(int(mask))
-            these = rows[masks == mask]
-            weights[these] = c0 + cx * px[these, np.newaxis] + cy * py[these, np.newaxis]
+        masks, index = np.unique((active[rows] * bits).sum(axis=1), return_inverse=True)
+        tables = [lay.solver(int(mask)) for mask in masks]
+        c0 = np.array([t[0] for t in tables])[index]
+        cx = np.array([t[1] for t in tables])[index]
+        cy = np.array([t[2] for t in tables])[index]
+        weights[rows] = c0 + cx * px[rows, np.newaxis] + cy * py[rows, np.newaxis]
     np.maximum(weights, 0.0, out=weights)
     rx = weights @ lay.x - px
     ry = weights @ lay.y - py
