@@ -147,7 +147,8 @@ def test_a_failing_write_stops_the_recording_not_the_caller(tmp_path: Path, err:
     assert values == [float(i) for i in range(len(values))]
     assert len(values) + writer.lost + writer.dropped == sent + 1
     assert writer.complete is recover
-    if recover:  # a finished file: any MCAP reader opens it
+    if recover:  # the open chunk saved after all (there was room), a finished file
+        assert len(values) == writer.written
         assert mcap_count(writer.file_path) == len(values)
         with open_bag(bag) as b:
             assert not b.truncated

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Final, Protocol
 
 import zstandard
@@ -175,6 +175,12 @@ class McapWriter:
         data_end = _PREFIX.size + _U32.size
         return data_end + records + stats + offsets + _FOOTER_HEAD.size + _U32.size + len(MAGIC)
 
+    def close_chunk_if(self, fits: Callable[[int], bool]) -> bool:
+        """Write the open chunk only if ``fits(encoded size)``; whether it was written (or
+        there was none). After a failed write, to save the open chunk when there is room."""
+        self._check_writing()
+        return self._close_chunk(fits)
+
     def discard_open_chunk(self) -> int:
         """Drop the open chunk (after a failed write); returns how many messages it held.
 
@@ -328,10 +334,13 @@ class McapWriter:
         if len(self._chunk) > self._chunk_size:
             self._close_chunk()
 
-    def _close_chunk(self) -> None:
-        """Write the open chunk and its message indexes (nothing when it has no messages)."""
+    def _close_chunk(self, fits: Callable[[int], bool] | None = None) -> bool:
+        """Write the open chunk and its message indexes (nothing when it has no messages).
+
+        ``fits(n)``: asked with the encoded size first; False leaves the chunk open, unwritten.
+        """
         if not self._chunk_messages:
-            return
+            return True
         records = self._chunk  # replaced by a fresh buffer below, so no copy
         crc = zlib.crc32(records)
         payload = self._zstd.compress(records) if self._zstd is not None else records
@@ -351,6 +360,8 @@ class McapWriter:
             out += _U16.pack(channel_id)
             out += _U32.pack(len(entries))
             out += entries
+        if fits is not None and not fits(len(out)):
+            return False
         self._write_data(out)  # first: if it raises, the summary does not claim this chunk
         self._chunk_indexes.append(_record(
             OP_CHUNK_INDEX,
@@ -370,3 +381,4 @@ class McapWriter:
         self._chunk = bytearray()
         self._chunk_messages = 0
         self._message_indexes = {}
+        return True

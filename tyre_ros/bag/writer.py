@@ -15,6 +15,7 @@ message up to the last completed chunk (see :func:`tyre_ros.bag.reader.open_bag`
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import queue
@@ -235,11 +236,18 @@ class _Reserve:
             raise
 
     def grow(self, size: int) -> None:
-        """Hold at least ``size`` bytes; ``OSError`` (ENOSPC) when the disk cannot."""
+        """Hold at least ``size`` bytes; ``OSError`` (ENOSPC) when the disk cannot. A file
+        system without fallocate (EOPNOTSUPP, EINVAL) gets no reserve."""
         if self._fd is None or size <= self.size:
             return
         size = -(-size // self.STEP) * self.STEP
-        os.posix_fallocate(self._fd, 0, size)
+        try:
+            os.posix_fallocate(self._fd, 0, size)
+        except OSError as exc:
+            if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):
+                raise
+            self.release()
+            return
         self.size = size
 
     def release(self) -> None:
@@ -541,10 +549,25 @@ class BagWriter:
         if self._error is not None:
             return
         self._error = exc
-        self._lost_queued += self._mcap.discard_open_chunk()
         self._truncate(self._mcap.position)
+        if isinstance(exc, OSError) and not self._mcap.finished:
+            # the open chunk after all, if the disk has room for it and for the summary
+            self._reserve.release()
+            try:
+                self._mcap.close_chunk_if(self._room_for)
+            except OSError:
+                self._truncate(self._mcap.position)
+        self._lost_queued += self._mcap.discard_open_chunk()
         if not self._mcap.finished:
             self._finish_file()
+
+    def _room_for(self, chunk_bytes: int) -> bool:
+        """Whether the disk has ``chunk_bytes`` free beyond what the summary needs."""
+        try:
+            st = os.statvfs(self.path)
+        except OSError:
+            return False
+        return st.f_bavail * st.f_frsize >= chunk_bytes + self._reserve_needed()
 
     def _finish_file(self) -> None:
         """The rosbag2 record, Data End, summary and footer, in the space held back for them
@@ -629,14 +652,20 @@ class BagWriter:
         info = self._topics[topic]
         with self._bytes_lock:
             self._queued_bytes -= len(data)
-        # a disk error raised here leaves the message in the open chunk: _fail counts it lost
-        self._mcap.add_message(info.channel_id, log_time, data, publish_time,
-                               sequence=info.sequence)
+        try:
+            self._mcap.add_message(info.channel_id, log_time, data, publish_time,
+                                   sequence=info.sequence)
+        except OSError:  # closing the full chunk failed: the message is in the open chunk
+            self._count(info, log_time)
+            raise
+        self._count(info, log_time)
+        if self._mcap.chunk_count != self._chunks_seen:  # add_message closed a full chunk
+            self._chunks_seen = self._mcap.chunk_count
+            self._after_chunks()
+
+    def _count(self, info: _Topic, log_time: int) -> None:
         info.sequence += 1
         info.count += 1
         self.written += 1
         self._start_ns = log_time if self._start_ns is None else min(self._start_ns, log_time)
         self._end_ns = log_time if self._end_ns is None else max(self._end_ns, log_time)
-        if self._mcap.chunk_count != self._chunks_seen:  # add_message closed a full chunk
-            self._chunks_seen = self._mcap.chunk_count
-            self._after_chunks()
