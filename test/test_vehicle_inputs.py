@@ -411,3 +411,61 @@ def test_bad_vehicle_parameter_stops_start_up_naming_the_key() -> None:
             TyreNode(context=context)
     finally:
         rclpy.try_shutdown(context=context)
+
+
+@pytest.mark.parametrize('policy', ['timer', 'any_input', 'all_inputs'])
+def test_in_process_recording_replays_bit_for_bit(policy: str, tmp_path: Any) -> None:
+    """A node in this process, recording, fed vehicle messages with jittered receive times,
+    a gap longer than the timeouts, a joint missing for a while and a latched IMU (timer
+    mode: ticks called by the test); the replay reproduces every wrench and vehicle wrench."""
+    import time
+
+    from tyre_ros.bag import open_bag
+    from tyre_ros.replay.compare import compare_with_recorded, recorded_wrenches
+    from tyre_ros.replay.vehicle import run_vehicle_replay
+    bag_dir = tmp_path / 'rec'
+    context = Context()
+    rclpy.init(context=context, args=[
+        'tyre_node', '--ros-args', '--params-file', str(PARAMS), '-p', 'inputs:=vehicle',
+        '-p', f'publish_on:={policy}', '-p', f'record.path:={bag_dir}',
+        '-p', 'timeout.imu:=0.0', '-p', 'timeout.joint_states:=0.2'])
+    node = TyreNode(context=context)
+    front = node._vehicle
+    clock = [time.time_ns() + S]
+    node._now_ns = lambda: clock[0]  # type: ignore[method-assign]
+    rng = np.random.default_rng(5)
+    try:
+        front._on_imu(imu(clock[0], -1.0, 2.5))
+        for k in range(300):
+            clock[0] += int(rng.integers(1_000_000, 9_000_000))
+            if k == 150:
+                clock[0] += 800_000_000          # a gap: everything stale
+            stamp = 10 * S + k * 5_000_000
+            names = ALL_JOINTS if not 60 <= k < 130 else ALL_JOINTS[1:]
+            pos = [0.0] * 4 + [0.03 + 0.001 * (k % 7), 0.02]
+            vel = [48.0 + 0.01 * k] * 4 + [0.0, 0.0]
+            by_name = dict(zip(ALL_JOINTS, zip(pos, vel, strict=True), strict=True))
+            raw_j = joints(stamp, names, [by_name[n][0] for n in names],
+                           [by_name[n][1] for n in names])
+            raw_o = odom(stamp, 15.0 - 0.01 * k, 0.1, 0.2)
+            first, second = (raw_o, raw_j) if k % 3 else (raw_j, raw_o)
+            (front._on_odom if first is raw_o else front._on_joint_states)(first)
+            clock[0] += int(rng.integers(0, 500_000))
+            (front._on_odom if second is raw_o else front._on_joint_states)(second)
+            if policy == 'timer' and k % 2:
+                clock[0] += 100_000
+                node._on_tick()
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    with open_bag(bag_dir) as bag:
+        replay = run_vehicle_replay(bag)
+        comparison = compare_with_recorded(bag, replay)
+        rec_t, rec_v = recorded_wrenches(bag, '/vehicle_wrench')
+    assert comparison.identical, comparison.text()
+    counts = {c.wheel: c.recorded for c in comparison.wheels}
+    assert all(n > 50 for n in counts.values()), comparison.text()
+    assert counts['fl'] < counts['fr'], counts          # fl's joint went stale for a while
+    assert replay.wrench_t_ns.tolist() == rec_t.tolist() and rec_t.size > 50
+    assert np.array_equal(replay.wrench, rec_v)
