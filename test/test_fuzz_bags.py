@@ -358,3 +358,36 @@ def test_the_reference_bags_verify_clean(name: str) -> None:
         count = bag.message_count
         assert bag.verify() == [] and bag.message_count == count
         assert len(list(bag.messages())) == count and not bag.skips
+
+
+DELIM = '=' * 80
+HOSTILE_SCHEMAS = {
+    'contains itself': f'B b\nfloat64 x\n{DELIM}\nMSG: p/B\nB again\n',
+    'contains itself via another': f'B[3] b\nfloat64 x\n{DELIM}\nMSG: p/B\nC c\n{DELIM}\n'
+                                   'MSG: p/C\nB back\n',
+    '4e9 messages in a fixed array': f'B[4000000000] b\nfloat64 x\n{DELIM}\nMSG: p/B\nuint8 y\n',
+    'an undefined type': 'q/Missing m\nfloat64 x\n',
+    'a sequence of messages': f'B[] b\nfloat64 x\n{DELIM}\nMSG: p/B\nstring t\nuint8[] u\n',
+}
+
+
+@pytest.mark.parametrize('name', sorted(HOSTILE_SCHEMAS))
+def test_field_extraction_from_hostile_schemas_and_random_bytes(name: str) -> None:
+    """A schema from a bag may nest a type in itself or claim 4e9 elements (a recursion
+    error and a hang before); random message bytes give BagError, nothing else."""
+    from tyre_ros.bag import FieldExtractor
+    rng = random.Random(name)
+    with deadline():
+        try:
+            extractor = FieldExtractor('p/msg/A', HOSTILE_SCHEMAS[name], 'x')
+        except BagError as exc:
+            assert 'contains itself' in str(exc) and name.startswith('contains itself')
+            return
+        for _ in range(200):
+            raw = b'\x00\x01\x00\x00' + bytes(rng.randrange(256)
+                                              for _ in range(rng.randrange(64)))
+            try:
+                value = extractor.extract_many([raw])
+            except BagError:
+                continue
+            assert value.shape == (1,)

@@ -38,6 +38,8 @@ BUILTIN_FALLBACKS = {
     'builtin_interfaces/Duration': (('int32', 'sec'), ('uint32', 'nanosec')),
 }
 TIME_TYPES = frozenset(BUILTIN_FALLBACKS)
+#: a fixed array of messages longer than this is walked per message, not laid out up front
+MAX_FIXED_ELEMENTS = 1 << 16
 _FIELD_RE = re.compile(
     r'^(?P<type>[a-zA-Z][a-zA-Z0-9_/]*)(?:<=\d+)?(?P<array>\[(?P<bound><=)?(?P<size>\d*)\])?'
     r'\s+(?P<name>[a-zA-Z][a-zA-Z0-9_]*)(?P<rest>.*)$')
@@ -100,7 +102,37 @@ def parse_schema(schema_name: str, schema_text: str) -> tuple[str, dict[str, tup
         types[_normalize(name, dep_pkg)] = parse_msg_fields(body, dep_pkg, name)
     for name, fields in BUILTIN_FALLBACKS.items():
         types.setdefault(name, tuple(Field(n, t, None) for t, n in fields))
+    _check_acyclic(types, schema_name)
     return root, types
+
+
+def _check_acyclic(types: dict[str, tuple[Field, ...]], source: str) -> None:
+    """A type that contains itself (directly or not) has no finite CDR form."""
+    done: set[str] = set()
+    for start in types:
+        if start in done:
+            continue
+        path: list[str] = []
+        on_path: set[str] = set()
+        stack: list[tuple[str, int]] = [(start, 0)]
+        while stack:
+            name, i = stack.pop()
+            if i == 0:
+                path.append(name)
+                on_path.add(name)
+            members = [f.type for f in types.get(name, ()) if f.type in types]
+            if i < len(members):
+                stack.append((name, i + 1))
+                child = members[i]
+                if child in on_path:
+                    raise BagError(f'type {child} contains itself ({" -> ".join(path)} -> '
+                                   f'{child})', source=source)
+                if child not in done:
+                    stack.append((child, 0))
+            else:
+                path.pop()
+                on_path.discard(name)
+                done.add(name)
 
 
 def _align(pos: int, size: int) -> int:
@@ -122,6 +154,8 @@ class _Walker:
             pos += 4
         else:
             count = array
+        if count > len(buf) - ENCAPSULATION_HEADER_SIZE - pos:  # every element takes a byte
+            raise struct.error(f'{count} elements at offset {pos} do not fit in the message')
         if type_name in PRIMITIVES:
             size = PRIMITIVES[type_name][0]
             return _align(pos, size) + size * count if count else pos
@@ -138,7 +172,10 @@ class _Walker:
             (length,) = struct.unpack_from(endian + 'I', buf, ENCAPSULATION_HEADER_SIZE + pos)
             width = 4 if type_name == 'wstring' else 1
             return int(pos + 4 + length * width)
-        for field in self.types[type_name]:
+        fields = self.types.get(type_name)
+        if fields is None:
+            raise BagError(f'type {type_name} is not defined in the schema')
+        for field in fields:
             pos = self.skip(buf, pos, field.type, field.array, endian)
         return pos
 
@@ -256,6 +293,8 @@ class FieldExtractor:
         if type_name in PRIMITIVES:
             size = PRIMITIVES[type_name][0]
             return _align(pos, size) - pos + size * count if count else 0
+        if type_name not in self.types or count > MAX_FIXED_ELEMENTS:
+            return None  # walked per message instead (and checked against its length)
         start = pos
         for _ in range(count):
             for field in self.types[type_name]:
