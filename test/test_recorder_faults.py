@@ -182,6 +182,34 @@ def test_the_directory_removed_while_recording(tmp_path: Path) -> None:
     assert not bag.exists()
 
 
+def test_mcap_writer_drops_or_keeps_the_open_chunk_on_request() -> None:
+    """The two steps of a failed write: the open chunk written only if it fits, or dropped;
+    then a summary of what was written before it."""
+    import io
+
+    from tyre_ros.bag.mcap_write import McapWriter
+    buf = io.BytesIO()
+    w = McapWriter(buf, chunk_size=10_000)
+    w.start('ros2')
+    channel = w.register_channel('/f', 'cdr', w.register_schema('x', 'ros2msg', b'float64 d'))
+    for i in range(10):
+        w.add_message(channel, i, payload(i), i)
+    w.flush()
+    for i in range(10, 15):
+        w.add_message(channel, i, payload(i), i)
+    position = w.position
+    sizes: list[int] = []
+    assert not w.close_chunk_if(lambda n: bool(sizes.append(n)))
+    assert w.position == position and sizes and sizes[0] > 5 * 12
+    assert w.discard_open_chunk() == 5 and w.message_count == w.closed_message_count == 10
+    assert w.summary_size() > 0
+    before = w.position
+    w.finish()
+    assert w.position - before == w.summary_size()
+    reader = make_reader(io.BytesIO(buf.getvalue()))
+    assert [m.log_time for _, _, m in reader.iter_messages()] == list(range(10))
+
+
 @pytest.fixture
 def small_tmpfs(tmp_path: Path) -> Iterator[Path]:
     """A 600 KiB tmpfs (needs root and mount); skipped where it cannot be mounted."""

@@ -171,7 +171,9 @@ class McapWriter:
                    + sum(map(len, self._metadata_indexes)))
         stats = _PREFIX.size + _STATS_FIXED.size + _U32.size + _U16_U64.size * len(
             self._channel_counts)
-        offsets = 5 * (_PREFIX.size + _SUMMARY_OFFSET.size)
+        groups = 1 + sum(bool(g) for g in (self._schemas, self._channels, self._chunk_indexes,
+                                            self._metadata_indexes))  # + statistics
+        offsets = groups * (_PREFIX.size + _SUMMARY_OFFSET.size)
         data_end = _PREFIX.size + _U32.size
         return data_end + records + stats + offsets + _FOOTER_HEAD.size + _U32.size + len(MAGIC)
 
