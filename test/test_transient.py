@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tyre_ros.core import Status, evaluate_brush, evaluate_mf
+from tyre_ros.core import Status, TyreModelError, evaluate_brush, evaluate_mf
 from tyre_ros.core.models import TyreModel
 from tyre_ros.core.params import BrushParams
 from tyre_ros.core.tir import TirTyre, load_tir, parse_tir
@@ -561,6 +561,9 @@ def test_shapes_and_broadcasting(brush: TyreModel) -> None:
         np.zeros((2, 2)), np.zeros((2, 2))), dt=0.01, vx=20.0,
         slip=np.full((2, 2), 0.02), alpha=0.01, fz=FZ)
     assert grid.fx.shape == (2, 2) and grid.fx[0, 0] == result0.fx
+    with pytest.raises(TyreModelError, match='broadcast'):
+        step_transient(brush, TransientState.rest(3), dt=0.01, vx=[20.0, 20.0], slip=0.0,
+                       alpha=0.0, fz=FZ)
     with pytest.raises(ValueError, match='path'):
         step_transient(brush, TransientState.rest(1), dt=0.01, vx=20.0, slip=0.0, alpha=0.0,
                        fz=FZ, path='fast')

@@ -61,6 +61,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .conventions import ALPHA_LIMIT, SLIP_LOCKED
+from .errors import TyreModelError
 from .models import ModelResult, TyreModel
 from .params import BrushParams
 
@@ -519,8 +520,12 @@ def _columns(state: TransientState, inputs: tuple[Any, ...]
                 break
         else:
             return cols, (n,)
-    arrays = [np.asarray(v, dtype=np.float64) for v in (s0, t0, *inputs)]
-    shape = np.broadcast_shapes(*(a.shape for a in arrays))
+    try:
+        arrays = [np.asarray(v, dtype=np.float64) for v in (s0, t0, *inputs)]
+        shape = np.broadcast_shapes(*(a.shape for a in arrays))
+    except (ValueError, TypeError) as exc:
+        raise TyreModelError(f'the state and the inputs cannot be broadcast together: '
+                             f'{exc}') from None
     return [np.broadcast_to(a, shape).ravel().tolist() for a in arrays], shape
 
 
