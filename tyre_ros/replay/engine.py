@@ -262,7 +262,8 @@ def run_replay(bag: Bag, layout: Layout, *, overrides: Mapping[str, Any] | None 
     catch_up(1 << 62)
     wheels = _evaluate(layout.wheels, samples, segments, exact)
     if any(g.values.get('dynamics') == 'relaxation' for g in segments):
-        _evaluate_dynamics(layout.wheels, samples, calls, reset_marks, segments, wheels)
+        _evaluate_dynamics(layout.wheels, samples, calls, reset_marks, segments, wheels,
+                           notes)
     return Replay(layout, segments, wheels, policy, bool(node_name), notes)
 
 
@@ -338,13 +339,22 @@ def _evaluate(wheels: Sequence[str], samples: list[tuple[Any, int]], segments: l
 
 def _evaluate_dynamics(wheels: Sequence[str], samples: list[tuple[Any, int]],
                        calls: list[int], reset_marks: list[int], segments: list[Segment],
-                       out: dict[str, WheelReplay]) -> None:
+                       out: dict[str, WheelReplay], notes: list[str] | None = None) -> None:
     """The relaxation segments, call by call through ``WheelDynamics`` as the node made
-    them: same batches, same order, segment switches and resets between the same calls."""
+    them: same batches, same order, segment switches and resets between the same calls.
+    Each wheel's rows go straight into preallocated arrays per segment (compact for
+    millions of samples)."""
     dynamics = WheelDynamics(wheels, 'steady', float(segments[0].values['input_timeout']))
+    relaxed = {g.index for g in segments if g.values.get('dynamics') == 'relaxation'}
+    counts: dict[tuple[str, int], int] = {}
+    for s, g in samples:
+        if g in relaxed:
+            counts[(s.wheel, g)] = counts.get((s.wheel, g), 0) + 1
     position = dict.fromkeys(wheels, 0)   # next index of each wheel in its WheelReplay
-    rows: dict[tuple[str, int], list[tuple[dict[str, npt.NDArray[Any]], int, int]]] = {}
-    patch_keys: dict[tuple[str, int], tuple[str, ...]] = {}
+    store: dict[tuple[str, int], tuple[dict[str, npt.NDArray[Any]], npt.NDArray[np.intp],
+                                       tuple[str, ...]]] = {}
+    filled: dict[tuple[str, int], int] = {}
+    failed = 0
     current = -1
     r_i = 0
     bounds = [*calls, len(samples)]
@@ -358,33 +368,42 @@ def _evaluate_dynamics(wheels: Sequence[str], samples: list[tuple[Any, int]],
             dynamics.set_mode(str(segments[g].values.get('dynamics', 'steady')))
             dynamics.input_timeout = float(segments[g].values['input_timeout'])
         current = max(current, seg)
-        segment = segments[seg]
         mine: list[Sample] = [s for s, _ in batch]
-        if segment.values.get('dynamics') != 'relaxation':
+        if seg not in relaxed:
             for s in mine:
                 position[s.wheel] += 1
             continue
         try:
-            result = dynamics.evaluate(segment.model, mine)
-        except ValueError as exc:  # as the node: the call is lost, nothing published
-            raise BagError(f'the model failed on a recorded computation at '
-                           f'{mine[0].t_ns} ns: {exc}') from None
+            result = dynamics.evaluate(segments[seg].model, mine)
+        except Exception:  # as the node: nothing published for this call, state unchanged
+            failed += 1
+            for s in mine:
+                position[s.wheel] += 1
+            continue
         cols = {**result.columns(), **result.patch_columns(),
                 'mx': np.asarray(result.mx), 'my': np.asarray(result.my),
                 'status': np.asarray(result.status)}
         for i, s in enumerate(mine):
             key = (s.wheel, seg)
-            if key not in rows:
-                rows[key] = []
-                patch_keys[key] = tuple(result.patch_columns())
-            rows[key].append((cols, i, position[s.wheel]))
+            entry = store.get(key)
+            if entry is None:
+                n = counts[key]
+                entry = ({name: np.empty(n, dtype=np.asarray(col).dtype)
+                          for name, col in cols.items()},
+                         np.empty(n, dtype=np.intp), tuple(result.patch_columns()))
+                store[key] = entry
+                filled[key] = 0
+            arrays, idx, _ = entry
+            j = filled[key]
+            for name, col in cols.items():
+                arrays[name][j] = col[i]
+            idx[j] = position[s.wheel]
+            filled[key] = j + 1
             position[s.wheel] += 1
-    for (wheel, seg_i), got in rows.items():
-        idx = np.asarray([p for _, _, p in got], dtype=np.intp)
-        first = got[0][0]
-        if all(c['status'].size == 1 for c, _, _ in got):
-            data = {name: np.concatenate([c[name] for c, _, _ in got]) for name in first}
-        else:
-            data = {name: np.asarray([c[name][i] for c, i, _ in got],
-                                     dtype=np.asarray(first[name]).dtype) for name in first}
-        out[wheel].results.append((idx, ColumnResult(data, patch_keys[(wheel, seg_i)])))
+    for (wheel, seg_i), (arrays, idx, patch_keys) in store.items():
+        n = filled[(wheel, seg_i)]
+        out[wheel].results.append((idx[:n], ColumnResult(
+            {name: a[:n] for name, a in arrays.items()}, patch_keys)))
+    if failed and notes is not None:
+        notes.append(f'{failed} computation(s) raised in the model: nothing published for '
+                     'them, as the node does')
