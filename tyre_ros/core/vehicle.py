@@ -767,7 +767,13 @@ def _loads(lay: _Layout, px: FloatArray, py: FloatArray,
     c0, cx, cy = lay.nominal
     weights = _full(c0 + cx * px + cy * py, shape)
     tipping = np.zeros(shape, dtype=bool)
-    if (weights < -WEIGHT_EPS).any():  # NaN compares False: a NaN sample is never lifted
+    if weights.ndim == 1 and px.ndim == 0 and py.ndim == 0:  # one sample (the node)
+        if min(weights.tolist()) < -WEIGHT_EPS and math.isfinite(float(px)) and \
+                math.isfinite(float(py)):
+            lifted, tip = _active_set(lay, weights[np.newaxis, :], px.reshape(1),
+                                      py.reshape(1))
+            weights, tipping[:] = lifted[0], tip[0]
+    elif (weights < -WEIGHT_EPS).any():  # NaN compares False: a NaN sample is never lifted
         n = lay.n
         flat_w = weights.reshape(-1, n)
         pxs = np.broadcast_to(px, shape[:-1] + (1,)).reshape(-1)
@@ -784,25 +790,40 @@ def _active_set(lay: _Layout, weights: FloatArray, px: FloatArray,
                 py: FloatArray) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
     """Lift the most negative wheel and re-solve on the others, until no weight is negative.
 
-    ``weights`` (m, n) are the nominal weights of the m samples that need it."""
+    ``weights`` (m, n) are the nominal weights of the m samples that need it. One sample
+    (the node's call) takes a loop over wheels with the same element-wise operations."""
     m, n = weights.shape
-    active = np.ones((m, n), dtype=bool)
-    bits = np.left_shift(np.int64(1), np.arange(n, dtype=np.int64))
-    for _ in range(n - 1):
-        negative = np.any(weights < -WEIGHT_EPS, axis=1)
-        if not negative.any():
-            break
-        rows = np.flatnonzero(negative)
-        worst = np.argmin(np.where(active[rows], weights[rows], np.inf), axis=1)
-        active[rows, worst] = False
-        masks, index = np.unique((active[rows] * bits).sum(axis=1), return_inverse=True)
-        tables = [lay.solver(int(mask)) for mask in masks]
-        c0 = np.array([t[0] for t in tables])[index]
-        cx = np.array([t[1] for t in tables])[index]
-        cy = np.array([t[2] for t in tables])[index]
-        weights[rows] = c0 + cx * px[rows, np.newaxis] + cy * py[rows, np.newaxis]
+    if m == 1:
+        row, mask = weights[0], lay.full_mask
+        x0, y0 = px[0], py[0]
+        for _ in range(n - 1):
+            values = row.tolist()
+            if min(values) >= -WEIGHT_EPS:
+                break
+            worst = min((i for i in range(n) if mask >> i & 1), key=values.__getitem__)
+            mask &= ~(1 << worst)
+            c0, cx, cy = lay.solver(mask)
+            row = c0 + cx * x0 + cy * y0
+        weights = row[np.newaxis, :]
+    else:
+        active = np.ones((m, n), dtype=bool)
+        bits = np.left_shift(np.int64(1), np.arange(n, dtype=np.int64))
+        for _ in range(n - 1):
+            negative = np.any(weights < -WEIGHT_EPS, axis=1)
+            if not negative.any():
+                break
+            rows = np.flatnonzero(negative)
+            worst_j = np.argmin(np.where(active[rows], weights[rows], np.inf), axis=1)
+            active[rows, worst_j] = False
+            masks, index = np.unique((active[rows] * bits).sum(axis=1), return_inverse=True)
+            tables = [lay.solver(int(k)) for k in masks]
+            c0 = np.array([t[0] for t in tables])[index]
+            cx = np.array([t[1] for t in tables])[index]
+            cy = np.array([t[2] for t in tables])[index]
+            weights[rows] = c0 + cx * px[rows, np.newaxis] + cy * py[rows, np.newaxis]
     np.maximum(weights, 0.0, out=weights)
-    rx = weights @ lay.x - px
-    ry = weights @ lay.y - py
+    rx, ry = -px, -py          # centroid minus p, summed in wheel order (either path)
+    for i in range(n):
+        rx = rx + weights[:, i] * lay.x[i]
+        ry = ry + weights[:, i] * lay.y[i]
     return weights, np.hypot(rx, ry) > TIPPING_EPS
-
