@@ -38,7 +38,7 @@ def main() -> None:
     car = Vehicle()
     n = args.samples
     print(f'wheel_states, default car (4 wheels); {n} samples vectorised')
-    print(f'{"case":34s} {"us per 4-wheel call":>20s} {"s per batch (median)":>21s} '
+    print(f'{"case":42s} {"us per 4-wheel call":>20s} {"s per batch (median)":>21s} '
           f'{"(best)":>8s} {"M samples/s":>12s}')
     cases = (('clean, |ay| <= 8 m/s^2', 8.0, False),
              ('lift-off/tipping, |ay| <= 18', 18.0, False),
@@ -67,7 +67,7 @@ def main() -> None:
 
         us = per_call_us(single, calls=2000)
         label = f'{name} ({lifted:.0%} lifted)'
-        print(f'{label:34s} {us:20.1f} {med:21.3f} {best:8.3f} {n / med / 1e6:12.2f}')
+        print(f'{label:42s} {us:20.1f} {med:21.3f} {best:8.3f} {n / med / 1e6:12.2f}')
 
 
 if __name__ == '__main__':
