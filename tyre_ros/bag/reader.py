@@ -1088,7 +1088,8 @@ class Bag:
             for name, n in item.topics.items():
                 old = topics.get(name, 0)
                 topics[name] = None if n is None or old is None else old + n
-        lost = f'{known} message(s)' + (' and an unknown number' if unknown else '')
+        lost = (f'{known} message(s)' if not unknown else 'an unknown number of messages'
+                if not known else f'{known} message(s) and an unknown number more')
         listing = ', '.join(t if n is None else f'{t}: {n}' for t, n in sorted(topics.items()))
         return (f'{lost} in {len(skips)} damaged part(s) of the bag'
                 + (f' ({listing})' if listing else ''))
