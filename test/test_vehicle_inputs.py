@@ -19,7 +19,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import WrenchStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.context import Context  # noqa: E402
-from rclpy.qos import DurabilityPolicy  # noqa: E402
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
 from test_node_support import PARAMS  # noqa: E402
@@ -469,3 +469,66 @@ def test_in_process_recording_replays_bit_for_bit(policy: str, tmp_path: Any) ->
     assert counts['fl'] < counts['fr'], counts          # fl's joint went stale for a while
     assert replay.wrench_t_ns.tolist() == rec_t.tolist() and rec_t.size > 50
     assert np.array_equal(replay.wrench, rec_v)
+
+
+def test_wheel_topics_latched_load_from_a_transient_local_publisher() -> None:
+    """Wheel-topic mode: a load published once, transient local, before the node starts
+    (``qos.transient_local: fz``, ``timeout.fz: 0``) serves every later tick."""
+    import time
+
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile
+    from std_msgs.msg import Float64
+    ns = '/test_latched_fz'
+    a = Context()
+    rclpy.init(context=a)
+    tester = Node('latcher', context=a, namespace=ns)
+    ex_a = SingleThreadedExecutor(context=a)
+    ex_a.add_node(tester)
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    tester.create_publisher(Float64, 'fl/fz', latched).publish(Float64(data=4321.0))
+    pubs = {n: tester.create_publisher(Float64, f'fl/{n}', 10)
+            for n in ('speed', 'slip', 'alpha')}
+    got: list[WrenchStamped] = []
+    tester.create_subscription(WrenchStamped, 'fl/wrench', got.append, 10)
+    b = Context()
+    rclpy.init(context=b, args=['tyre_node', '--ros-args', '--params-file', str(PARAMS),
+                                '-r', f'__ns:={ns}', '-p', 'wheels:=[fl]',
+                                '-p', 'qos.transient_local:=fz', '-p', 'timeout.fz:=0.0'])
+    node = TyreNode(context=b)
+    ex_b = SingleThreadedExecutor(context=b)
+    ex_b.add_node(node)
+
+    def spin_until(pred: Any, timeout: float = 20.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while not pred():
+            if time.monotonic() > deadline:
+                return False
+            ex_a.spin_once(timeout_sec=0.005)
+            ex_b.spin_once(timeout_sec=0.005)
+        return True
+    try:
+        sub = node._subscriptions_by_input[('fl', 'fz')]
+        assert sub.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        assert sub.qos_profile.reliability == ReliabilityPolicy.RELIABLE  # else no history
+        assert node._subscriptions_by_input[('fl', 'speed')].qos_profile.reliability == \
+            ReliabilityPolicy.BEST_EFFORT
+        assert spin_until(lambda: all(p.get_subscription_count() for p in pubs.values())
+                          and tester.count_publishers(f'{ns}/fl/wrench') > 0), 'discovery'
+        assert spin_until(lambda: node.sync.wheels['fl'].received['fz'] == 1), 'latched fz'
+        for k in range(3):
+            for name, value in (('speed', 10.0 + k), ('slip', 0.02), ('alpha', 0.01)):
+                pubs[name].publish(Float64(data=value))
+            assert spin_until(lambda k=k: len(got) == k + 1), f'tick {k}'
+            assert got[-1].wrench.force.z == 4321.0
+        assert node.sync.wheels['fl'].received['fz'] == 1
+    finally:
+        node.close()
+        ex_b.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=b)
+        ex_a.shutdown()
+        tester.destroy_node()
+        rclpy.try_shutdown(context=a)

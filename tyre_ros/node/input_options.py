@@ -7,7 +7,8 @@ latched (a constant load, a fixed camber, a latched IMU).
 seconds. Inputs: ``speed``, ``slip``, ``alpha``, ``fz``, ``camber`` (``inputs:
 wheel_topics``) and ``odom``, ``joint_states``, ``imu`` (``inputs: vehicle``).
 ``qos.transient_local`` lists, comma-separated, the inputs subscribed with transient-local
-durability, so that a value latched before the node started is received.
+durability (and reliable: DDS delivers kept samples to reliable readers only), so that a
+value latched before the node started is received.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any, Final
 
-from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from tyre_ros.core.sync import ALL_INPUTS, InputSync
 from tyre_ros.core.vehicle_sync import VEHICLE_INPUTS, effective_timeout
@@ -35,11 +36,14 @@ def transient_local_inputs(values: Mapping[str, Any]) -> set[str]:
 
 
 def input_qos(base: QoSProfile, name: str, values: Mapping[str, Any]) -> QoSProfile:
-    """The subscription QoS of input ``name``: ``base``, transient local when listed in
-    ``qos.transient_local``."""
+    """The subscription QoS of input ``name``: ``base``, or, when listed in
+    ``qos.transient_local``, transient local *and reliable*: DDS hands the samples a
+    publisher kept to late-joining reliable readers only (a best-effort transient-local
+    reader gets nothing), and latched publishers are reliable."""
     if name not in transient_local_inputs(values):
         return base
-    return QoSProfile(depth=base.depth, history=base.history, reliability=base.reliability,
+    return QoSProfile(depth=base.depth, history=base.history,
+                      reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
