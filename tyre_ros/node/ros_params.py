@@ -116,8 +116,8 @@ SETTINGS: Final[tuple[Setting, ...]] = (
             'vehicle.base_frame, turned by the steer angle) when tf2_msgs is installed. '
             'Read-only.', read_only=True),
     Setting('qos.transient_local', '',
-            'Comma-separated inputs subscribed transient-local, to receive a latched value '
-            '(e.g. imu, or fz,camber). Read-only.', read_only=True),
+            'Comma-separated inputs subscribed transient-local and reliable, to receive a '
+            'latched value (e.g. imu, or fz,camber). Read-only.', read_only=True),
     *(Setting(f'timeout.{name}', -1.0,
               f'Timeout of the {name} input [s]: -1 = input_timeout, 0 = never stale (a '
               'value published once or latched; all_inputs does not wait for it to be '
