@@ -413,8 +413,11 @@ def test_bad_vehicle_parameter_stops_start_up_naming_the_key() -> None:
         rclpy.try_shutdown(context=context)
 
 
-@pytest.mark.parametrize('policy', ['timer', 'any_input', 'all_inputs'])
-def test_in_process_recording_replays_bit_for_bit(policy: str, tmp_path: Any) -> None:
+@pytest.mark.parametrize('policy,dynamics', [('timer', 'steady'), ('any_input', 'steady'),
+                                             ('all_inputs', 'steady'),
+                                             ('all_inputs', 'relaxation')])
+def test_in_process_recording_replays_bit_for_bit(policy: str, dynamics: str,
+                                                  tmp_path: Any) -> None:
     """A node in this process, recording, fed vehicle messages with jittered receive times,
     a gap longer than the timeouts, a joint missing for a while and a latched IMU (timer
     mode: ticks called by the test); the replay reproduces every wrench and vehicle wrench."""
@@ -428,7 +431,8 @@ def test_in_process_recording_replays_bit_for_bit(policy: str, tmp_path: Any) ->
     rclpy.init(context=context, args=[
         'tyre_node', '--ros-args', '--params-file', str(PARAMS), '-p', 'inputs:=vehicle',
         '-p', f'publish_on:={policy}', '-p', f'record.path:={bag_dir}',
-        '-p', 'timeout.imu:=0.0', '-p', 'timeout.joint_states:=0.2'])
+        '-p', 'timeout.imu:=0.0', '-p', 'timeout.joint_states:=0.2',
+        '-p', f'dynamics:={dynamics}'])
     node = TyreNode(context=context)
     front = node._vehicle
     clock = [time.time_ns() + S]
@@ -467,6 +471,7 @@ def test_in_process_recording_replays_bit_for_bit(policy: str, tmp_path: Any) ->
     counts = {c.wheel: c.recorded for c in comparison.wheels}
     assert all(n > 50 for n in counts.values()), comparison.text()
     assert counts['fl'] < counts['fr'], counts          # fl's joint went stale for a while
+    assert all(s.values['dynamics'] == dynamics for s in replay.segments)
     assert replay.wrench_t_ns.tolist() == rec_t.tolist() and rec_t.size > 50
     assert np.array_equal(replay.wrench, rec_v)
 
