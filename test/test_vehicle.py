@@ -610,6 +610,10 @@ def test_shapes() -> None:
     with pytest.raises(TyreModelError) as info:
         _states(vx=np.zeros((2, 4)))
     assert info.value.key == 'vx'
+    with pytest.raises(TyreModelError, match=r'different numbers of samples: vx \(3, 1\)'):
+        _states(vx=np.zeros(3), wheel_speed=np.zeros((5, 4)))
+    assert '_layout' not in dataclasses.asdict(CAR)
+    assert hash(CAR) == hash(Vehicle()) and CAR == Vehicle()
 
 
 def _clean() -> dict[str, Any]:

@@ -48,7 +48,7 @@ import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Final, NamedTuple
+from typing import Any, ClassVar, Final, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -335,7 +335,9 @@ class Vehicle:
         '(Vx^2 + v_min^2)/(2 v_min).', minimum=0.0, maximum=10.0, min_inclusive=False)
     gravity: float = _v('double', 'm/s^2', STANDARD_GRAVITY, 'Gravitational acceleration g.',
                         minimum=0.0, maximum=100.0, min_inclusive=False)
-    _layout: _Layout = field(init=False, repr=False, compare=False)
+    #: Derived constants of the load computation, set per instance in ``__post_init__``
+    #: (not a dataclass field: not compared, hashed, printed or returned by ``asdict``).
+    _layout: ClassVar[_Layout]
 
     def __post_init__(self) -> None:
         for spec in VEHICLE_SCHEMA:
@@ -656,8 +658,13 @@ def wheel_states(vehicle: Vehicle, *, vx: ArrayLike, vy: ArrayLike, yaw_rate: Ar
     body = (bvx, bvy, br, bax, bay)
     shape: tuple[int, ...] = (n,)
     if omega.shape != shape or delta.shape != shape or any(b.ndim for b in body):
-        shape = np.broadcast_shapes(bvx.shape, bvy.shape, br.shape, bax.shape, bay.shape,
-                                    omega.shape, delta.shape, shape)
+        shapes = {'vx': bvx.shape, 'vy': bvy.shape, 'yaw_rate': br.shape, 'ax': bax.shape,
+                  'ay': bay.shape, 'wheel_speed': omega.shape, 'steer': delta.shape}
+        try:
+            shape = np.broadcast_shapes(*shapes.values(), shape)
+        except ValueError:
+            raise TyreModelError('the inputs have different numbers of samples: ' + ', '.join(
+                f'{k} {v}' for k, v in shapes.items())) from None
     steer_out = delta.copy() if delta.shape == shape else np.array(np.broadcast_to(delta, shape))
     rows = shape[0] if len(shape) == 2 else 0
     if rows <= CHUNK_ROWS:
