@@ -15,6 +15,11 @@ the ``~/reset_dynamics`` service, whose calls go out on ``~/dynamics_reset`` for
 replay); parameters and their live validation are in ``ros_params``. Every input enters
 through ``_on_input`` and every message leaves through ``_publish``: the recorder
 (``record.path``) is plugged in at those two places.
+
+With ``inputs: vehicle`` the per-wheel topics are replaced by ``odom``, ``joint_states`` and
+``imu`` (``vehicle_inputs.VehicleFrontEnd``: its own entry points, recorded the same way);
+the wheel states it derives go through ``_compute`` like the topic samples, and it adds
+``vehicle_wrench``.
 """
 
 from __future__ import annotations
