@@ -122,6 +122,11 @@ def run_vehicle(rates: list[float], duration: float) -> list[dict[str, float]]:
     ex.add_node(rx)
     rows = []
     try:
+        deadline = time.monotonic() + 30.0   # the node's outputs matched before any tick
+        while any(sub.get_publisher_count() == 0 for sub in subs):
+            if time.monotonic() > deadline:
+                raise SystemExit('the node did not appear')
+            ex.spin_once(timeout_sec=0.05)
         for rate in rates:
             for w in topics:
                 received[w].clear()
