@@ -388,8 +388,13 @@ def _vector(p: BrushParams, vx: FloatArray, s: FloatArray, alpha: FloatArray, fz
             regime[air] = Regime.AIRBORNE
             inside &= fz > -np.inf
             model_bad &= loaded
-        # invalid samples; last guard: every output of an ok sample finite
-        if not (inside.all() and not model_bad.any() and np.isfinite(block).all()):
+        # invalid samples; then the last guard, on friction_used = |F|/Fz (fx, fy) and mz:
+        # every intermediate of the force chain feeds one of them, and a dot product reads
+        # them once, without a temporary (a NaN or inf anywhere makes it non-finite). The
+        # other outputs are finite by construction inside the domain (bounded inputs and
+        # parameters, xi clamped by fmin, arctan2); _mark_invalid checks every output.
+        if not (inside.all() and not model_bad.any()
+                and math.isfinite(float(np.dot(used, mz)))):
             _mark_invalid(p, vx, s, alpha, fz, loaded, dz, cpy, mu_adh, mu_sl, out, block,
                           regime, status)
 

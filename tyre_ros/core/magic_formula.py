@@ -17,6 +17,7 @@ overhead would dominate. The two agree to rounding (tested).
 
 from __future__ import annotations
 
+import itertools
 import math
 import sys
 import weakref
@@ -27,7 +28,8 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
-from .conventions import ALPHA_LIMIT, SLIP_LOCKED, Status
+from .conventions import (ALPHA_LIMIT, CAMBER_LIMIT, FZ_MAX, PRESSURE_MAX, SLIP_LOCKED,
+                          SLIP_MAX, VX_MAX, Status)
 from .errors import TyreModelError
 from .tir import TirTyre
 
@@ -66,7 +68,9 @@ class MFResult:
     ``status`` holds ``Status`` codes: invalid inputs give NaN outputs and their code;
     ``Status.OUT_OF_RANGE`` / ``Status.SPEED_BELOW_MODEL`` mark finite outputs outside the
     property file's validity (``out_of_range``), evaluated either as given or, when
-    ``clipped`` is True, at the input clipped to the file's range.
+    ``clipped`` is True, at the input clipped to the file's range. A sample whose status is
+    ``OK`` has finite outputs, except the columns the file cannot give
+    (``undefined_outputs``: NaN in every sample).
     """
 
     fx: FloatArray
@@ -511,18 +515,48 @@ def _build_core(tyre: TirTyre, m: _Ops) -> Core:
     return core
 
 
-_CORES: weakref.WeakKeyDictionary[TirTyre, tuple[Core, Core, dict[str, float]]] = \
+def undefined_outputs(tyre: TirTyre) -> tuple[str, ...]:
+    """The output columns ``tyre`` cannot give: NaN in every sample, whatever the status.
+
+    ``effective_radius``, ``contact_length`` and ``omega`` without VERTICAL_STIFFNESS;
+    ``sigma_x`` (``sigma_y``) in an MF 6.x file with neither LONGITUDINAL_STIFFNESS
+    (LATERAL_STIFFNESS) nor PTX1 (PTY1). Every other output of an ``OK`` sample is finite.
+    """
+    p = tyre.params
+    missing = set()
+    if not p['VERTICAL_STIFFNESS'] > 0.0:
+        missing |= {'effective_radius', 'contact_length', 'omega'}
+    if not tyre.mf52 and not p['LONGITUDINAL_STIFFNESS'] > 0.0 and not tyre.given('PTX1'):
+        missing.add('sigma_x')
+    if not tyre.mf52 and not p['LATERAL_STIFFNESS'] > 0.0 and not tyre.given('PTY1'):
+        missing.add('sigma_y')
+    return tuple(name for name in OUTPUT_FIELDS if name in missing)
+
+
+@dataclass(frozen=True)
+class _Guard:
+    """The output rows the last guard checks (the file's defined outputs)."""
+
+    rows: list[int]
+    every_row: bool
+    mask: tuple[bool, ...]
+
+
+_CORES: weakref.WeakKeyDictionary[TirTyre, tuple[Core, Core, dict[str, float], _Guard]] = \
     weakref.WeakKeyDictionary()
 
 
-def _cores(tyre: TirTyre) -> tuple[Core, Core, dict[str, float]]:
+def _cores(tyre: TirTyre) -> tuple[Core, Core, dict[str, float], _Guard]:
     cached = _CORES.get(tyre)
     if cached is None:
         p = tyre.params
         limits = {k: float(p[k]) for k in (
             'FZMIN', 'FZMAX', 'KPUMIN', 'KPUMAX', 'ALPMIN', 'ALPMAX', 'CAMMIN', 'CAMMAX',
             'PRESMIN', 'PRESMAX', 'VXLOW', 'INFLPRES', 'NOMPRES', 'LONGVL')}
-        cached = (_build_core(tyre, _NUMPY), _build_core(tyre, _MATH), limits)
+        missing = undefined_outputs(tyre)
+        mask = tuple(name not in missing for name in OUTPUT_FIELDS)
+        guard = _Guard([i for i, keep in enumerate(mask) if keep], all(mask), mask)
+        cached = (_build_core(tyre, _NUMPY), _build_core(tyre, _MATH), limits, guard)
         _CORES[tyre] = cached
     return cached
 
@@ -532,7 +566,7 @@ def _cores(tyre: TirTyre) -> tuple[Core, Core, dict[str, float]]:
 
 def _classify_py(vx: float, slip: float, alpha: float, fz: float, camber: float,
                  press: float, check_pressure: bool) -> int:
-    """Status of one sample's inputs (bad-input codes only)."""
+    """Status of one sample outside the input domain (first reason wins; never 0)."""
     values = (vx, slip, alpha, fz, camber, press)
     for v in values:
         if v != v:
@@ -546,7 +580,9 @@ def _classify_py(vx: float, slip: float, alpha: float, fz: float, camber: float,
         return int(Status.ALPHA_OUT_OF_RANGE)
     if check_pressure and press <= 0.0:
         return int(Status.OUT_OF_RANGE)
-    return 0
+    # |vx| > VX_MAX, slip > SLIP_MAX, fz > FZ_MAX, |camber| >= CAMBER_LIMIT or
+    # pressure > PRESSURE_MAX: the only reasons left for failing _evaluate_py's test
+    return int(Status.INPUT_BEYOND_DOMAIN)
 
 
 _F64: Final = np.dtype(np.float64)
@@ -610,7 +646,7 @@ def evaluate_mf(tyre: TirTyre, vx: npt.ArrayLike = 0.0, slip: npt.ArrayLike = 0.
                              key='range_mode')
     if path not in PATHS:
         raise ValueError(f'path {path!r} is not one of {", ".join(PATHS)}')
-    core_np, core_py, lim = _cores(tyre)
+    core_np, core_py, lim, guard = _cores(tyre)
     if pressure is None:
         pressure = lim['INFLPRES']
     raw = (vx, slip, alpha, fz, camber, pressure)
@@ -634,20 +670,21 @@ def evaluate_mf(tyre: TirTyre, vx: npt.ArrayLike = 0.0, slip: npt.ArrayLike = 0.
             raise TyreModelError(f'inputs cannot be broadcast together: {exc}') from None
         size = math.prod(shape)
         if size == 0 or path == 'vector' or (path == 'auto' and size > SCALAR_PATH_MAX):
-            return _evaluate_np(core_np, lim, arrays, shape, low_speed, range_mode)
+            return _evaluate_np(core_np, lim, guard, arrays, shape, low_speed, range_mode)
         flat1 = len(shape) == 1
         lists = [(a.tolist() if flat1 else a.reshape(-1).tolist()) if a.shape == shape else
                  [float(a.reshape(-1)[0])] * size if a.size == 1 else
                  np.broadcast_to(a, shape).reshape(-1).tolist() for a in arrays]
     try:
-        return _evaluate_py(core_py, lim, lists, shape, low_speed, range_mode)
-    except (ArithmeticError, ValueError):
-        # a division by zero or domain error in a degenerate file: numpy gives inf/NaN
+        return _evaluate_py(core_py, lim, guard, lists, shape, low_speed, range_mode)
+    except (ArithmeticError, ValueError, TypeError):
+        # an overflow, division by zero or domain error (a complex power) in a degenerate
+        # file: numpy gives inf/NaN, which the last guard turns into NON_FINITE_RESULT
         arrays = [np.asarray(v, dtype=np.float64).reshape(shape) for v in lists]
-        return _evaluate_np(core_np, lim, arrays, shape, low_speed, range_mode)
+        return _evaluate_np(core_np, lim, guard, arrays, shape, low_speed, range_mode)
 
 
-def _evaluate_py(core: Core, lim: dict[str, float], lists: list[list[float]],
+def _evaluate_py(core: Core, lim: dict[str, float], guard: _Guard, lists: list[list[float]],
                  shape: tuple[int, ...], low_speed: bool, range_mode: str) -> MFResult:
     check_p = lim['NOMPRES'] > 0.0
     fzmin, fzmax = lim['FZMIN'], lim['FZMAX']
@@ -658,20 +695,27 @@ def _evaluate_py(core: Core, lim: dict[str, float], lists: list[list[float]],
     slow_limit = -1.0 if low_speed else vxlow
     reduce = low_speed and vxlow > 0.0
     clip = range_mode == 'clip'
-    isfinite, alpha_limit = math.isfinite, ALPHA_LIMIT
+    alpha_limit, camber_limit = ALPHA_LIMIT, CAMBER_LIMIT
+    vx_max, slip_max, fz_max, inf = VX_MAX, SLIP_MAX, FZ_MAX, math.inf
+    # the pressure domain: (0, PRESSURE_MAX] when the file has NOMPRES, else any finite value
+    p_lo, p_hi = (0.0, PRESSURE_MAX) if check_p else (-inf, sys.float_info.max)
     values: list[float] = []  # the outputs, sample after sample (n x _N_OUT, row-major)
     extend = values.extend
     flags: dict[int, tuple[int, bool, bool]] = {}  # index -> (status, out_of_range, clipped)
+    rejected: list[int] = []  # samples outside the input domain (NaN rows)
     nan_row = (math.nan,) * _N_OUT
     n = 0
     for vx, slip, alpha, fz, camber, press in zip(*lists, strict=True):
         index = n
         n += 1
-        if not (isfinite(vx + slip + alpha + fz + camber + press) and slip >= -1.0
-                and -alpha_limit < alpha < alpha_limit and (press > 0.0 or not check_p)):
+        # the input domain in one test (comparisons are False for NaN: NaN and inf fail it)
+        if not (-vx_max <= vx <= vx_max and -1.0 <= slip <= slip_max
+                and -alpha_limit < alpha < alpha_limit and -inf < fz <= fz_max
+                and -camber_limit < camber < camber_limit and p_lo < press <= p_hi):
             code = _classify_py(vx, slip, alpha, fz, camber, press, check_p)
             extend(nan_row)
             flags[index] = (code, code == Status.OUT_OF_RANGE, False)
+            rejected.append(index)
             continue
         if not check_p:
             press = 1.0
@@ -707,6 +751,8 @@ def _evaluate_py(core: Core, lim: dict[str, float], lists: list[list[float]],
         if oor or slow:
             flags[index] = (int(Status.SPEED_BELOW_MODEL) if slow else int(Status.OUT_OF_RANGE),
                             True, clipped)
+    if not math.isfinite(sum(values)):  # rejected samples, undefined columns or the guard
+        _guard_py(values, flags, rejected, guard, n)
     # one array for all outputs; each output is a column view of it (no copies)
     table = np.fromiter(values, np.float64, n * _N_OUT).reshape(n, _N_OUT).T
     status = np.zeros(n, dtype=np.uint8)
@@ -720,7 +766,24 @@ def _evaluate_py(core: Core, lim: dict[str, float], lists: list[list[float]],
                    oor_a.reshape(shape), clp.reshape(shape))
 
 
-def _evaluate_np(core: Core, lim: dict[str, float], arrays: list[FloatArray],
+def _guard_py(values: list[float], flags: dict[int, tuple[int, bool, bool]],
+              rejected: list[int], guard: _Guard, n: int) -> None:
+    """The last guard of the scalar path: an evaluated sample with a non-finite output (of
+    the columns the file defines) gets NaN outputs and ``NON_FINITE_RESULT``."""
+    skip = set(rejected)
+    nan_row = [math.nan] * _N_OUT
+    for i in range(n):
+        if i in skip:
+            continue
+        row = values[i * _N_OUT:(i + 1) * _N_OUT]
+        if all(map(math.isfinite, itertools.compress(row, guard.mask))):
+            continue  # (the sum of finite values can overflow: each one is checked here)
+        values[i * _N_OUT:(i + 1) * _N_OUT] = nan_row
+        _code, out_r, was_clipped = flags.get(i, (0, False, False))
+        flags[i] = (int(Status.NON_FINITE_RESULT), out_r, was_clipped)
+
+
+def _evaluate_np(core: Core, lim: dict[str, float], guard: _Guard, arrays: list[FloatArray],
                  shape: tuple[int, ...], low_speed: bool, range_mode: str) -> MFResult:
     size = math.prod(shape)
     # uniform inputs (size 1) stay Python floats: their terms cost one scalar op, not n
@@ -733,35 +796,45 @@ def _evaluate_np(core: Core, lim: dict[str, float], arrays: list[FloatArray],
     for start in range(0, size, CHUNK):
         sl = slice(start, min(start + CHUNK, size))
         chunk = [a if type(a) is float else a[sl] for a in flat]
-        _chunk_np(core, lim, chunk, low_speed, range_mode, out[:, sl], status[sl], oor[sl],
-                  clipped[sl])
+        _chunk_np(core, lim, guard, chunk, low_speed, range_mode, out[:, sl], status[sl],
+                  oor[sl], clipped[sl])
     cols = [c.reshape(shape) for c in out]
     return _result(cols, status.reshape(shape), oor.reshape(shape), clipped.reshape(shape))
 
 
-def _chunk_np(core: Core, lim: dict[str, float], arrays: list[Num], low_speed: bool,
-              range_mode: str, out: FloatArray, status: npt.NDArray[np.uint8],
-              oor: npt.NDArray[np.bool_], clipped: npt.NDArray[np.bool_]) -> None:
+def _chunk_np(core: Core, lim: dict[str, float], guard: _Guard, arrays: list[Num],
+              low_speed: bool, range_mode: str, out: FloatArray,
+              status: npt.NDArray[np.uint8], oor: npt.NDArray[np.bool_],
+              clipped: npt.NDArray[np.bool_]) -> None:
     n = out.shape[1]
     vx, slip, alpha, fz, camber, press = arrays
     check_p = lim['NOMPRES'] > 0.0
-    # -- invalid inputs (cheap test first: a NaN or inf anywhere makes the sum non-finite)
+    # -- invalid inputs (cheap test first: a NaN or inf anywhere makes the sum non-finite;
+    # inside the domain the sum cannot overflow)
     with np.errstate(invalid='ignore', over='ignore'):
         total = vx + slip + alpha + fz + camber + press
         anybad = (not bool(np.isfinite(total).all()) or bool(np.any(slip < SLIP_LOCKED))
                   or bool(np.any(np.abs(alpha) >= ALPHA_LIMIT))
-                  or (check_p and bool(np.any(press <= 0.0))))
+                  or (check_p and bool(np.any(press <= 0.0)))
+                  or bool(np.any(np.abs(vx) > VX_MAX)) or bool(np.any(slip > SLIP_MAX))
+                  or bool(np.any(fz > FZ_MAX)) or bool(np.any(np.abs(camber) >= CAMBER_LIMIT))
+                  or (check_p and bool(np.any(press > PRESSURE_MAX))))
     bad: Num = False
     if anybad:
         full = [np.broadcast_to(np.asarray(a, dtype=np.float64), (n,)) for a in arrays]
         with np.errstate(invalid='ignore'):
             stacked = np.stack(full)
+            no = np.zeros(n, dtype=np.bool_)
+            beyond = ((np.abs(full[0]) > VX_MAX) | (full[1] > SLIP_MAX) | (full[3] > FZ_MAX)
+                      | (np.abs(full[4]) >= CAMBER_LIMIT)
+                      | ((full[5] > PRESSURE_MAX) if check_p else no))
             cond = [np.isnan(stacked).any(axis=0), np.isinf(stacked).any(axis=0),
                     full[1] < SLIP_LOCKED, np.abs(full[2]) >= ALPHA_LIMIT,
-                    (full[5] <= 0.0) if check_p else np.zeros(n, dtype=np.bool_)]
+                    (full[5] <= 0.0) if check_p else no, beyond]
         code = np.select(cond, [int(Status.NAN_INPUT), int(Status.INF_INPUT),
                                 int(Status.SLIP_BELOW_LOCKED), int(Status.ALPHA_OUT_OF_RANGE),
-                                int(Status.OUT_OF_RANGE)], 0).astype(np.uint8)
+                                int(Status.OUT_OF_RANGE), int(Status.INPUT_BEYOND_DOMAIN)],
+                         0).astype(np.uint8)
         bad = code != 0
         vx = np.where(bad, 0.0, full[0])
         slip = np.where(bad, 0.0, full[1])
@@ -812,10 +885,16 @@ def _chunk_np(core: Core, lim: dict[str, float], arrays: list[Num], low_speed: b
             alph = np.where(ssum < vxlow, alpha * ssum / vxlow, alpha)
     else:
         slow = np.logical_and(avx < vxlow, np.logical_not(np.logical_or(airborne, bad)))
-    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
-        res = core(vx, kappa, alph, camber, fzc, press, rs, slip)
+    res = _core_np(core, n, (vx, kappa, alph, camber, fzc, press, rs, slip))
+    # the last guard's cheap test, while each output is in cache: a NaN or inf in any
+    # defined column makes the sum of squares non-finite (so may a huge finite value: the
+    # exact test below then finds nothing)
+    dot, mask = np.dot, guard.mask
+    check = 0.0
     for i, r in enumerate(res):
         out[i] = r
+        if mask[i]:
+            check += dot(r, r)
     if any_air:
         for i in _FORCE_IDX:
             out[i][airborne] = 0.0
@@ -827,3 +906,29 @@ def _chunk_np(core: Core, lim: dict[str, float], arrays: list[Num], low_speed: b
                                       np.where(out_r, np.uint8(Status.OUT_OF_RANGE),
                                                np.uint8(0))))
         oor[:] = out_r | slow | (bad & (code == Status.OUT_OF_RANGE) if anybad else False)
+    # -- the last guard: an evaluated sample with a non-finite output (of the columns the
+    # file defines) gets NaN outputs and NON_FINITE_RESULT
+    if not math.isfinite(float(check)):
+        checked = out if guard.every_row else out[guard.rows]
+        broken = ~np.isfinite(checked).all(axis=0)
+        if anybad:
+            broken &= ~bad
+        if broken.any():
+            out[:, broken] = np.nan
+            status[broken] = Status.NON_FINITE_RESULT
+
+
+def _core_np(core: Core, n: int, args: tuple[Num, ...]) -> tuple[Num, ...]:
+    """The numpy back end; never raises. Inputs that are Python floats (uniform over the
+    batch) can raise in Python arithmetic (``**`` overflow, division by zero): then again
+    with every input an array, where IEEE rules give inf/NaN for the guard to catch."""
+    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+        try:
+            return core(*args)
+        except (ArithmeticError, ValueError, TypeError):
+            pass
+        arrays = [np.full(n, a) if type(a) is float else a for a in args]
+        try:
+            return core(*arrays)
+        except (ArithmeticError, ValueError, TypeError):  # only constants left: give up
+            return (np.full(n, np.nan),) * _N_OUT
