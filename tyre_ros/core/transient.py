@@ -252,10 +252,13 @@ def brush_slip_stiffness(p: BrushParams, vx: float, s: float, ta: float,
     At the origin, where the directions are undefined, their derivatives multiply terms that
     vanish, so kx = 2 Cpx a^2 and ky = 2 Cpy a^2 exactly as the limit.
     """
-    return _brush_stiffness(p)(vx, s, ta, fz)
+    k = _brush_stiffness(p)(vx, s, ta, fz)
+    return None if math.isnan(k[2]) else k
 
 
-StiffnessFn = Callable[[float, float, float, float], 'tuple[float, float, float] | None']
+#: (vx, kappa', tan alpha', fz) -> (kx, ky, a); all NaN where the brush cannot be evaluated
+StiffnessFn = Callable[[float, float, float, float], tuple[float, float, float]]
+_INVALID_K: Final = (math.nan, math.nan, math.nan)
 
 
 def _brush_stiffness(p: BrushParams) -> StiffnessFn:
@@ -270,16 +273,17 @@ def _brush_stiffness(p: BrushParams) -> StiffnessFn:
     a_mu = p.mu_speed_decay
     hypot, sqrt = math.hypot, math.sqrt
 
-    def stiffness(vx: float, s: float, ta: float,
-                  fz: float) -> tuple[float, float, float] | None:
+    invalid = _INVALID_K
+
+    def stiffness(vx: float, s: float, ta: float, fz: float) -> tuple[float, float, float]:
         if fz <= 0.0:
             return 0.0, 0.0, 0.0
         dz = fz / cz   # as brush._scalar: a is its contact_half_length, bit for bit
         if dz >= r0:
-            return None
+            return invalid
         cpy = cpy0 + k1 * (fz - fz1)
         if cpy <= 0.0:
-            return None
+            return invalid
         dmu = kmu * (fz - fz0)
         a2 = dz * (2.0 * r0 - dz)
         # sliding direction (cb, sb) = (s, ta)/n; partial derivatives _s: d/ds, _t: d/dta
@@ -310,7 +314,7 @@ def _brush_stiffness(p: BrushParams) -> StiffnessFn:
         den = 1.0 + decay * n
         mu_sl = m_sl / den + dmu
         if mu_adh <= 0.0 or mu_sl <= 0.0:
-            return None
+            return invalid
         # d(mu_sl)/d.: direction (dsb_s = dcb_t) and sliding speed (dn_s = cb, dn_t = sb)
         q = m_sl * decay / (den * den)
         r = 1.0 / (m_sl * den)
@@ -356,12 +360,9 @@ def _brush_sigma(p: BrushParams) -> SigmaFn:
 
     def sigma(vx: float, s: float, ta: float, fz: float, camber: float,
               press: float) -> tuple[float, float, int]:
-        k = stiffness(vx, s, ta, fz)
-        if k is None:
-            return _NAN, _NAN, 2
-        kx, ky, a = k
+        kx, ky, a = stiffness(vx, s, ta, fz)
         sx, sy = kx / cx, ky / cy
-        if not (isfinite(sx) and isfinite(sy)):  # inputs beyond the numeric domain
+        if not (isfinite(sx) and isfinite(sy)):  # NaN: cannot evaluate, or beyond the domain
             return _NAN, _NAN, 2
         return (sx if sx > a else a), (sy if sy > a else a), 0
 
@@ -456,22 +457,33 @@ _MF_SIGMA: weakref.WeakKeyDictionary[Any, tuple[SigmaFn, float, bool]] = \
 _LAST: list[tuple[Any, Any]] = [(None, None)]
 
 
-def _model_sigma(model: TyreModel) -> tuple[SigmaFn, float, bool, bool]:
-    """The model's sigma function, its default pressure, whether camber and pressure are
-    model inputs (Magic Formula) and whether pressure must be positive."""
+class _Entry(NamedTuple):
+    sigma: SigmaFn          #: the model's sigma function
+    inflpres: float         #: pressure when none is given
+    mf: bool                #: camber and pressure are model inputs (Magic Formula)
+    check_p: bool           #: pressure must be positive
+    stiffness: StiffnessFn | None   #: brush only: the slip stiffnesses (inlined sigma)
+    cx: float               #: brush only: carcass stiffnesses
+    cy: float
+
+
+def _model_sigma(model: TyreModel) -> _Entry:
+    """What the dynamics need of ``model``, cached for the last model seen."""
     key = model.brush if model.kind == 'brush' else model.tyre
     last_key, last_entry = _LAST[0]
     if last_key is key:
-        entry: tuple[SigmaFn, float, bool, bool] = last_entry
+        entry: _Entry = last_entry
         return entry
     if model.kind == 'brush':
-        entry = (_brush_sigma(model.brush), 0.0, False, False)
+        p = model.brush
+        entry = _Entry(_brush_sigma(p), 0.0, False, False, _brush_stiffness(p),
+                       p.carcass_stiffness_x, p.carcass_stiffness_y)
     else:
         cached = _MF_SIGMA.get(model.tyre)
         if cached is None:
             cached = _build_mf_sigma(model.tyre)
             _MF_SIGMA[model.tyre] = cached
-        entry = (cached[0], cached[1], True, cached[2])
+        entry = _Entry(cached[0], cached[1], True, cached[2], None, 0.0, 0.0)
     _LAST[0] = (key, entry)
     return entry
 
@@ -550,7 +562,7 @@ def step_transient(model: TyreModel, state: TransientState, *, dt: ArrayLike, vx
     ``TransientResult.transient_status``. Never raises for sample values.
     """
     _check_path(path)
-    sigma_fn, inflpres, mf, check_p = _model_sigma(model)
+    sigma_fn, inflpres, mf, check_p, stiffness, cx, cy = _model_sigma(model)
     press_in: Any = inflpres if pressure is None else pressure
     cols, shape = _columns(state, (dt, vx, slip, alpha, fz, camber, press_in))
     s0_l, t0_l, dt_l, vx_l, s_l, a_l, fz_l, cam_l, pr_l = cols
@@ -561,20 +573,30 @@ def step_transient(model: TyreModel, state: TransientState, *, dt: ArrayLike, vx
     flags: dict[int, int] = {}   # wheel -> TransientStatus, where not UPDATED
     eval_s: list[float] = []     # where the steady model is evaluated
     eval_a: list[float] = []
-    for i in range(n):
-        y, t = s0_l[i], t0_l[i]
-        v, s, al, f = vx_l[i], s_l[i], a_l[i], fz_l[i]
-        ok = (isfinite(v) and isfinite(s) and isfinite(al) and isfinite(f)
-              and s >= -1.0 and -lim < al < lim)
-        if ok and mf:
+    i = -1
+    for y, t, d, v, s, al, f in zip(s0_l, t0_l, dt_l, vx_l, s_l, a_l, fz_l, strict=True):
+        i += 1
+        # x - x is 0 for a finite x and NaN for NaN or +-inf: one test for four inputs
+        ok = v - v + s - s + al - al + f - f == 0.0 and s >= -1.0 and -lim < al < lim
+        if not ok:
+            sx, sy, code = _NAN, _NAN, 2
+        elif stiffness is not None:  # the brush, inlined
+            kx, ky, a = stiffness(v, y, t, f)
+            sx, sy, code = kx / cx, ky / cy, 0
+            if not (isfinite(sx) and isfinite(sy)):  # NaN: cannot evaluate, or beyond domain
+                sx, sy, code = _NAN, _NAN, 2
+            else:
+                if sx < a:
+                    sx = a
+                if sy < a:
+                    sy = a
+        else:
             cam, pr = cam_l[i], pr_l[i]
             ok = isfinite(cam) and isfinite(pr) and (pr > 0.0 or not check_p)
-        else:
-            cam = pr = 0.0
-        if ok:
-            sx, sy, code = sigma_fn(v, y, t, f, cam, pr)
-        else:
-            sx, sy, code = _NAN, _NAN, 2
+            if ok:
+                sx, sy, code = sigma_fn(v, y, t, f, cam, pr)
+            else:
+                sx, sy, code = _NAN, _NAN, 2
         if code == 2:  # the model cannot evaluate these inputs: it says why
             flags[i] = TransientStatus.HELD_INVALID_INPUT
             ap = atan(t)
@@ -586,7 +608,6 @@ def step_transient(model: TyreModel, state: TransientState, *, dt: ArrayLike, vx
                 eval_s.append(s)
                 eval_a.append(al)
             continue
-        d = dt_l[i]
         if d > 0.0 and v != 0.0 and d < math.inf:
             x = abs(v) * d
             y = s + (y - s) * exp(-x / sx) if sx > 0.0 else s
@@ -653,7 +674,7 @@ def relaxation_lengths(model: TyreModel, *, vx: ArrayLike, slip: ArrayLike, alph
     sigmas are always computed per sample in Python floats.
     """
     _check_path(path)
-    sigma_fn, inflpres, mf, check_p = _model_sigma(model)
+    sigma_fn, inflpres, mf, check_p = _model_sigma(model)[:4]
     press_in: Any = inflpres if pressure is None else pressure
     arrays = [np.asarray(v, dtype=np.float64) for v in (vx, slip, alpha, fz, camber, press_in)]
     shape = np.broadcast_shapes(*(a.shape for a in arrays))
