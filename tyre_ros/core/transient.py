@@ -37,9 +37,10 @@ reproduces the node bit for bit.
 Per wheel, in this order (``TransientResult.transient_status``):
 
 * model inputs invalid (NaN or infinite vx, slip, alpha, fz - and camber, pressure for the
-  Magic Formula -, slip < -1, |alpha| >= pi/2, pressure <= 0), or a load at which the brush
-  cannot be evaluated: the state is kept (``HELD_INVALID_INPUT``); forces, moments and sigmas
-  are the model's (NaN) and ``status`` is the model's reason, as in steady mode;
+  Magic Formula -, slip < -1, |alpha| >= pi/2, pressure <= 0), a load at which the brush
+  cannot be evaluated, or anything else the model gives NaN forces for (its own domain
+  limits: the model is the judge): the state is kept (``HELD_INVALID_INPUT``); forces,
+  moments and sigmas are NaN and ``status`` is the model's reason, as in steady mode;
 * dt NaN or infinite (``HELD_DT_NOT_FINITE``) or negative (``HELD_NEGATIVE_DT``: a caller
   error, time went backwards), dt = 0 (``HELD_DT_ZERO``), vx = 0 (``HELD_STANDSTILL``): the
   state is kept, the forces are those of the kept state at the current inputs (finite);
