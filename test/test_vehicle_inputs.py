@@ -432,7 +432,7 @@ def test_in_process_recording_replays_bit_for_bit(policy: str, dynamics: str,
         'tyre_node', '--ros-args', '--params-file', str(PARAMS), '-p', 'inputs:=vehicle',
         '-p', f'publish_on:={policy}', '-p', f'record.path:={bag_dir}',
         '-p', 'timeout.imu:=0.0', '-p', 'timeout.joint_states:=0.2',
-        '-p', f'dynamics:={dynamics}'])
+        '-p', f'dynamics:={dynamics}', '-r', 'odom:=/localization/odom'])
     node = TyreNode(context=context)
     front = node._vehicle
     clock = [time.time_ns() + S]
@@ -464,6 +464,7 @@ def test_in_process_recording_replays_bit_for_bit(policy: str, dynamics: str,
         node.destroy_node()
         rclpy.try_shutdown(context=context)
     with open_bag(bag_dir) as bag:
+        assert '/localization/odom' in bag.topics      # recorded under its remapped name
         replay = run_vehicle_replay(bag)
         comparison = compare_with_recorded(bag, replay)
         rec_t, rec_v = recorded_wrenches(bag, '/vehicle_wrench')

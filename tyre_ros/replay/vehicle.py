@@ -130,8 +130,6 @@ def run_vehicle_replay(bag: Bag, *, vehicle: Any = None, topics: VehicleTopics |
     from tyre_ros.node.ros_params import ModelBuilder
     from tyre_ros.node.vehicle_inputs import derive_samples
     topics = topics or find_topics(bag)
-    if namespace is None:
-        namespace = topics.odom.rpartition('/')[0]
     overrides = dict(overrides or {})
     notes: list[str] = [f'vehicle inputs: {topics.odom}, {topics.joint_states}, '
                         f'{topics.imu or "no IMU (ax = ay = 0)"}']
@@ -153,6 +151,8 @@ def run_vehicle_replay(bag: Bag, *, vehicle: Any = None, topics: VehicleTopics |
         others[engine.PARAMETER_EVENTS] if use_recorded else [], node)
     if node_name:
         notes.append(f'parameters recorded by {node_name}: {len(changes)} event(s)')
+    if namespace is None:   # the recording node's namespace, else the odometry topic's
+        namespace = (node_name or topics.odom).rpartition('/')[0]
     reset_topic = f'{node_name or namespace + "/tyre_node"}{engine.RESET_TOPIC_SUFFIX}'
     resets = [o for o, _, _ in others.get(reset_topic, [])]
     values = engine.node_defaults()
