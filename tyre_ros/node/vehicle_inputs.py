@@ -180,6 +180,8 @@ class VehicleFrontEnd:
         self.wheels: tuple[str, ...] = tuple(self.vehicle.wheels)
         self.vehicle_published = 0
         self.decode_errors: dict[str, int] = dict.fromkeys(VEHICLE_INPUTS, 0)
+        #: the last odometry child_frame_id seen (a mismatch with base_frame is logged)
+        self.odom_child_frame = str(self.vehicle.base_frame)
         self.subscriptions: dict[str, Any] = {}
         self.topic_names: dict[str, str] = {}
         self.qos: dict[str, QoSProfile] = {}
@@ -250,6 +252,13 @@ class VehicleFrontEnd:
         except ValueError as exc:
             self._bad('odom', exc)
             return
+        if m.child_frame_id != self.odom_child_frame:
+            self.odom_child_frame = m.child_frame_id
+            if m.child_frame_id and m.child_frame_id != self.vehicle.base_frame:
+                self.node.get_logger().warning(
+                    f'{self.topic_names["odom"]}: child_frame_id {m.child_frame_id!r} is not '
+                    f'vehicle.base_frame {self.vehicle.base_frame!r}; the twist is taken as '
+                    'given in the base frame')
         trigger = self.sync.feed_odom(m.stamp_ns, m.vx, m.vy, m.yaw_rate, t_ns)
         if trigger is not None:
             self.compute(trigger)
@@ -412,7 +421,10 @@ class VehicleFrontEnd:
         values += [KeyValue(key='withheld (stale inputs)', value=str(sync.withheld_stale)),
                    KeyValue(key='vehicle wrenches published',
                             value=str(self.vehicle_published)),
-                   KeyValue(key='missing joints', value=', '.join(missing))]
+                   KeyValue(key='missing joints', value=', '.join(missing)),
+                   KeyValue(key='odom child_frame_id', value=self.odom_child_frame)]
+        values += [KeyValue(key=f'undecodable {n}', value=str(c))
+                   for n, c in self.decode_errors.items() if c]
         values += [KeyValue(key=f'problem {k}', value=v) for k, v in sync.problems.items()]
         out.append(DiagnosticStatus(level=level, name=f'{name}: vehicle inputs',
                                     message='; '.join(parts) or 'ok',
