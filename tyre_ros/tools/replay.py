@@ -34,6 +34,12 @@ Inputs: by default the tyre_node topics <ns>/<wheel>/{speed,slip,alpha,fz[,cambe
 (std_msgs/Float64) found in the bag. Bags from other stacks: --map NAME=TOPIC[:field.path]
 takes any numeric field of any message (speed=/odom:twist.twist.linear.x), --map NAME=NUMBER
 fixes one (fz=4000); NAME may be prefixed by a wheel (fl.fz=4200); --wheels names them.
+A JointState element by joint name, scaled: speed=/joint_states:velocity[fl_wheel_joint]*0.31.
+
+Vehicle bags (nav_msgs/Odometry + sensor_msgs/JointState [+ sensor_msgs/Imu], or a
+recording of tyre_node with inputs: vehicle): --vehicle FILE (default: the recorded
+vehicle.* parameters) and the topic options; chosen by itself for a bag with odometry and
+joint states and no wheel topics. Outputs then include <ns>/vehicle_wrench.
 
 Parameters: those the node recorded on /parameter_events (start-up values and every live
 change, applied where they happened), then --model/--params/--set/--tir on top; without
