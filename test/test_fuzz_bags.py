@@ -299,6 +299,31 @@ def test_db3_with_a_text_timestamp_and_null_data(tmp_path: Path) -> None:
         assert '/a' in skips[0].topics and 'channel id 9' in skips[1].topics
 
 
+def test_fuzzed_db3_files(tmp_path: Path) -> None:
+    """Bit flips and truncations of a .db3: a one-line BagError, or fewer messages only
+    with a skip or a warning (found this way: a topics row whose id became NULL hid its
+    messages, SQL's NULL logic keeping them out of both the valid and the skipped rows)."""
+    _db3(tmp_path / 'good.db3', False)
+    data = (tmp_path / 'good.db3').read_bytes()
+    rng = random.Random(1)
+    path = tmp_path / 'fuzzed.db3'
+    for i in range(200):
+        b = bytearray(data)
+        for _ in range(rng.randint(1, 8)):
+            b[rng.randrange(len(b))] ^= 1 << rng.randrange(8)
+        path.write_bytes(bytes(b[:rng.randrange(len(b))] if i % 4 == 0 else b))
+        with deadline():
+            try:
+                bag = open_bag(path)
+            except BagError as exc:
+                assert '\n' not in str(exc)
+                continue
+            with bag:
+                got = len(list(bag.messages()))
+                if got < 10:
+                    assert bag.skips or bag.warnings, i
+
+
 def test_a_fifo_named_like_a_bag_file_is_not_opened(tmp_path: Path) -> None:
     write_bag(tmp_path / 'rec')
     os.mkfifo(tmp_path / 'rec' / 'x_0.mcap')

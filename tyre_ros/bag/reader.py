@@ -867,8 +867,9 @@ def read_metadata(path: Path) -> BagMetadata:
 
 
 #: a messages row that is a message: integer time, blob data, a known topic
-_DB3_VALID = ("typeof(timestamp) = 'integer' AND typeof(data) = 'blob' "
-              'AND topic_id IN (SELECT id FROM topics)')
+_DB3_VALID = ("coalesce(typeof(id) = 'integer' AND typeof(timestamp) = 'integer' "
+              "AND typeof(data) = 'blob' AND topic_id IN "
+              "(SELECT id FROM topics WHERE typeof(id) = 'integer'), 0)")
 
 
 def _load_db3(path: Path) -> tuple[_McapFile, sqlite3.Connection]:
@@ -894,7 +895,11 @@ def _load_db3(path: Path) -> tuple[_McapFile, sqlite3.Connection]:
         hash_col = 'type_description_hash' if 'type_description_hash' in columns else "''"
         for tid, name, msg_type, fmt, qos, type_hash in conn.execute(
                 f'SELECT id, name, type, serialization_format, {qos_col}, {hash_col} '
-                "FROM topics WHERE typeof(id) = 'integer'"):
+                'FROM topics'):
+            if not isinstance(tid, int):
+                mf.warnings.append(f'{path}: topics row {str(name)[:100]!r} has no integer id '
+                                   f'({str(tid)[:20]!r}); its messages cannot be attributed')
+                continue
             enc, text = definitions.get(str(msg_type), ('', ''))
             mf.schemas[tid] = (str(msg_type), enc, text)
             mf.channels[tid] = (str(name), tid, str(fmt or ''),
@@ -939,8 +944,8 @@ def _iter_db3_messages(mf: _McapFile, conn: sqlite3.Connection, wanted: set[int]
     last = 0
     try:
         for stamp, rowid, tid, data in conn.execute(query + ' ORDER BY timestamp, id', params):
-            last = int(rowid)
-            yield int(stamp), last, int(tid), int(stamp), bytes(data)
+            last = rowid  # all three integers, data a blob: checked by the query
+            yield stamp, rowid, tid, stamp, bytes(data)
     except sqlite3.Error as exc:
         mf.truncated = True
         mf.skips.append(Skip(mf.path, last, 0, f'sqlite3 error after this row: {exc}',
