@@ -401,7 +401,7 @@ def _skip_chunk(mf: _McapFile, offset: int, length: int, reason: str,
                 channels: dict[int, int | None]) -> None:
     mf.bad_chunks.add(offset)
     mf.truncated = True
-    known = [n for n in channels.values()]
+    known = list(channels.values())
     messages = sum(n for n in known if n is not None) if known and None not in known else None
     mf.skips.append(Skip(mf.path, offset, length, reason, messages, channels=dict(channels)))
 
