@@ -227,6 +227,12 @@ def hostile_value(rng: random.Random, name: str) -> float:
     return rng.uniform(*valid)
 
 
+def reported(t: Tester, node: str, wheel: str) -> int:
+    """``wrenches published`` in the latest report of ``wheel`` (-1 before any)."""
+    statuses = t.wheel_diagnostics(node, wheel)
+    return int(kv(statuses[-1])['wrenches published']) if statuses else -1
+
+
 def finite_wrench(msg: Any) -> bool:
     w = msg.wrench
     return all(math.isfinite(v) for v in (w.force.x, w.force.y, w.force.z, w.torque.x,
@@ -265,6 +271,9 @@ def test_hostile_inputs_never_give_non_finite_wrenches(tmp_path: Path, policy: s
                 if tick % 20 == 19:
                     t.spin_for(0.01)
             t.spin_for(2.5)  # the last reports
+            if policy != 'timer':  # (the timer goes on computing from the last inputs)
+                assert t.spin_until(lambda: all(reported(t, node, w) >= len(t.wrenches[w])
+                                                for w in WHEELS), CASE_TIMEOUT_S)
         received = {w: len(t.wrenches[w]) for w in WHEELS}
         bad = [m for w in WHEELS for m in t.wrenches[w] if not finite_wrench(m)]
         assert not bad, f'{len(bad)} non-finite wrenches, e.g. {bad[0]}'
@@ -281,8 +290,6 @@ def test_hostile_inputs_never_give_non_finite_wrenches(tmp_path: Path, policy: s
         assert int(v['computations']) == int(v['wrenches published']) + int(
             v['invalid inputs']), (w, v)
         assert int(v['invalid inputs']) > 0, (w, v)
-        if policy != 'timer':  # (the timer goes on computing from the last inputs)
-            assert received[w] <= int(v['wrenches published'])
 
 
 # -- params files ---------------------------------------------------------------------------

@@ -106,7 +106,9 @@ def test_diagnostics_keep_their_rate_and_true_rates_under_a_flood(tmp_path: Path
     for (t0, s0), (t1, s1) in zip(reports, reports[1:], strict=False):
         if not t_start <= t0 <= t_end:
             continue
-        counted = int(kv(s1)['computations']) - int(kv(s0)['computations'])
+        # every input received is one computation, or withheld (another input stale)
+        counted = sum(int(kv(s1)[k]) - int(kv(s0)[k])
+                      for k in ('computations', 'withheld (stale inputs)'))
         claimed = rate_sum(s1) * (t1 - t0) / 1e9
         assert abs(claimed - counted) <= 0.2 * counted + 50, (claimed, counted)
     assert sum(int(kv(s)['computations']) > 0 for _, s in during) > 0
