@@ -176,8 +176,12 @@ def _small_rows(params: BrushParams, cols: Sequence[list[float]],
                 shape: tuple[int, ...]) -> BrushResult:
     """The scalar path over equal-length lists of samples."""
     n = len(cols[0])
-    rows = [_scalar(params, float(v), float(s), float(a), float(f))
-            for v, s, a, f in zip(*cols, strict=True)]
+    try:
+        rows = [_scalar(params, float(v), float(s), float(a), float(f))
+                for v, s, a, f in zip(*cols, strict=True)]
+    except ArithmeticError:  # parameters set beyond the schema (a division by zero): the
+        rows = [_scalar_or_guard(params, float(v), float(s), float(a), float(f))  # guard
+                for v, s, a, f in zip(*cols, strict=True)]
     table = np.array(rows, dtype=np.float64).reshape(n, _N_OUT).T
     if shape != (n,):
         table = table.reshape((_N_OUT, *shape))
@@ -265,6 +269,16 @@ def _scalar(p: BrushParams, vx: float, s: float, alpha: float, fz: float) -> tup
         return _invalid(Status.NON_FINITE_RESULT)
     return (fx, fy, mz, a, xt, frac, mu_adh, mu_sl, vs, cpy, theta, beta, used,
             float(regime), float(Status.OK))
+
+
+def _scalar_or_guard(p: BrushParams, vx: float, s: float, alpha: float,
+                     fz: float) -> tuple[float, ...]:
+    """``_scalar``, with Python's arithmetic exceptions as ``NON_FINITE_RESULT`` (numpy
+    gives inf or NaN there, which the vector path's guard finds)."""
+    try:
+        return _scalar(p, vx, s, alpha, fz)
+    except ArithmeticError:
+        return _invalid(Status.NON_FINITE_RESULT)
 
 
 def _input_status(vx: float, s: float, alpha: float, fz: float) -> Status:
