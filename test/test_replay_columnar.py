@@ -1,0 +1,95 @@
+"""The replay's columnar path against the per-message one: ``core.sync_columns.align`` =
+``InputSync`` on random streams (every policy; duplicates, gaps, stale inputs, equal stamps,
+optional camber, per-input timeouts, constants), and the fast replay = the sequential one."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tyre_ros.core.sync import ALL_INPUTS, POLICIES, InputSync
+from tyre_ros.core.sync_columns import align, stream_columns, timeouts_ns
+
+WHEELS = ('fl', 'fr', 'rl')
+
+
+@st.composite
+def streams(draw: st.DrawFn) -> dict:
+    n_wheels = draw(st.integers(1, len(WHEELS)))
+    n = draw(st.integers(0, 60))
+    events = []
+    t = 0
+    for _ in range(n):
+        t += draw(st.sampled_from([0, 0, 1, 10, 100, 400, 1000, 5000]))  # equal stamps, gaps
+        w = draw(st.integers(0, n_wheels - 1))
+        k = draw(st.integers(0, len(ALL_INPUTS) - 1))
+        v = draw(st.sampled_from([0.0, 1.5, -2.0, 7.25]))
+        events.append((w, k, v, t))
+    default = draw(st.sampled_from([0.0005, 0.002, 1.0]))   # s; stale inputs at 0.5 / 2 us
+    own = {}
+    for name in ALL_INPUTS:
+        choice = draw(st.sampled_from([None, None, 0.0, 0.001]))
+        if choice is not None:
+            own[name] = choice
+    constants = {}
+    if draw(st.booleans()):
+        w = draw(st.integers(0, n_wheels - 1))
+        k = draw(st.integers(0, len(ALL_INPUTS) - 1))
+        constants[(w, k)] = 4000.0
+        events = [e for e in events if (e[0], e[1]) != (w, k)]
+    n_ticks = draw(st.integers(0, 20))
+    ticks = sorted(draw(st.lists(st.integers(0, len(events)), min_size=n_ticks,
+                                 max_size=n_ticks)))
+    tick_t = [(events[a - 1][3] if a else 0) + draw(st.sampled_from([0, 1, 300, 2000]))
+              for a in ticks]
+    return dict(n_wheels=n_wheels, events=events, default=default, own=own,
+                constants=constants, ticks=ticks, tick_t=tick_t)
+
+
+def reference(policy: str, s: dict) -> list[tuple]:
+    """InputSync fed the stream one event at a time (ticks after their ``after`` events)."""
+    wheels = WHEELS[:s['n_wheels']]
+    sync = InputSync(wheels, policy=policy, input_timeout=s['default'])
+    for name, seconds in s['own'].items():
+        sync.set_timeout(name, seconds)
+    for (w, k), v in s['constants'].items():
+        sync.set_constant(wheels[w], ALL_INPUTS[k], v)
+    out = []
+    ticks = list(zip(s['ticks'], s['tick_t'], strict=True)) if policy == 'timer' else []
+    ti = 0
+    for i, (w, k, v, t) in enumerate(s['events']):
+        while ti < len(ticks) and ticks[ti][0] <= i:
+            out += [(ti, wheels.index(x.wheel), x) for x in sync.tick(ticks[ti][1])]
+            ti += 1
+        sample = sync.feed(wheels[w], ALL_INPUTS[k], v, t)
+        if sample is not None:
+            out.append((i, w, sample))
+    while ti < len(ticks):
+        out += [(ti, wheels.index(x.wheel), x) for x in sync.tick(ticks[ti][1])]
+        ti += 1
+    return [(p, w, x.t_ns, (x.speed, x.slip, x.alpha, x.fz, x.camber)) for p, w, x in out]
+
+
+@settings(max_examples=400, deadline=None)
+@given(streams(), st.sampled_from(POLICIES))
+def test_align_equals_input_sync(s: dict, policy: str) -> None:
+    w, k, v, t = stream_columns(s['events'])
+    got = align(policy, s['n_wheels'], w, k, v, t, timeouts_ns(s['default'], s['own']),
+                constants=s['constants'],
+                tick_after=s['ticks'] if policy == 'timer' else [],
+                tick_t_ns=s['tick_t'] if policy == 'timer' else [])
+    mine = [(int(p), int(wh), int(tt), tuple(float(x) for x in row))
+            for p, wh, tt, row in zip(got.position, got.wheel, got.t_ns, got.values,
+                                      strict=True)]
+    assert mine == reference(policy, s)
+
+
+def test_align_four_inputs_a_tick() -> None:
+    """The producer's usual pattern: one sample per tick, from that tick's values."""
+    events = [(0, k, float(i * 10 + k), i * 1000 + k) for i in range(5) for k in range(4)]
+    w, k, v, t = stream_columns(events)
+    got = align('all_inputs', 1, w, k, v, t, timeouts_ns(0.5))
+    assert got.position.tolist() == [3, 7, 11, 15, 19]
+    assert got.values[:, 0].tolist() == [0.0, 10.0, 20.0, 30.0, 40.0]
+    assert np.all(got.values[:, 4] == 0.0)
