@@ -358,6 +358,9 @@ class VehicleFrontEnd:
                  period_s: float) -> list[DiagnosticStatus]:
         """One status per wheel, then one for the vehicle inputs."""
         sync = self.sync
+        # may run on another thread than the inputs (the node's report guard): read the
+        # mutable problem table once, as a copy
+        problems_now = dict(sync.problems)
         stale = sync.stale(t_ns)
         missing = sync.missing_joints()
         never = [n for n in ('odom', 'joint_states') if not sync.received[n]]
@@ -372,7 +375,7 @@ class VehicleFrontEnd:
             c._prev_computed, c._prev_invalid = c.computed, c.invalid_total
             gone = [j for j in joints if j in missing]
             old = [n for n in (*('odom', 'imu'), *joints) if n in stale]
-            problems = [sync.problems[j] for j in joints if j in sync.problems]
+            problems = [problems_now[j] for j in joints if j in problems_now]
             if never or old:
                 level = STALE
                 message = '; '.join(
@@ -409,9 +412,9 @@ class VehicleFrontEnd:
             level = ERROR if level != STALE else level
             parts.append('missing joint ' + ', '.join(missing))
         for subject in ('odom', 'joint_states', 'imu'):
-            if subject in sync.problems:
+            if subject in problems_now:
                 level = level if level in (STALE, ERROR) else WARN
-                parts.append(f'{subject}: {sync.problems[subject]}')
+                parts.append(f'{subject}: {problems_now[subject]}')
         ages = sync.ages(t_ns)
         values = [KeyValue(key=f'received {n}', value=str(sync.received[n]))
                   for n in VEHICLE_INPUTS]
@@ -425,7 +428,7 @@ class VehicleFrontEnd:
                    KeyValue(key='odom child_frame_id', value=self.odom_child_frame)]
         values += [KeyValue(key=f'undecodable {n}', value=str(c))
                    for n, c in self.decode_errors.items() if c]
-        values += [KeyValue(key=f'problem {k}', value=v) for k, v in sync.problems.items()]
+        values += [KeyValue(key=f'problem {k}', value=v) for k, v in problems_now.items()]
         out.append(DiagnosticStatus(level=level, name=f'{name}: vehicle inputs',
                                     message='; '.join(parts) or 'ok',
                                     hardware_id=str(self.vehicle.base_frame), values=values))
