@@ -20,6 +20,8 @@ COMMAND_MODULES = (
     'tyre_ros.tools.replay',
     'tyre_ros.tools.play',
     'tyre_ros.tools.demo',
+    'tyre_ros.tools.fit_cmd',
+    'tyre_ros.tools.plot_cmd',
 )
 
 
