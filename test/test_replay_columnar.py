@@ -5,6 +5,7 @@ optional camber, per-input timeouts, constants), and the fast replay = the seque
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -93,3 +94,92 @@ def test_align_four_inputs_a_tick() -> None:
     assert got.position.tolist() == [3, 7, 11, 15, 19]
     assert got.values[:, 0].tolist() == [0.0, 10.0, 20.0, 30.0, 40.0]
     assert np.all(got.values[:, 4] == 0.0)
+
+
+# --- the engine: columnar path = sequential path -------------------------------------------
+
+def _messy_bag(path, seed: int, camber: bool) -> None:
+    """Four inputs a tick with dropped, repeated and late messages, equal stamps, a gap
+    (stale inputs), invalid samples (slip beyond range), camber from half-way."""
+    from tyre_ros.bag import BagWriter
+    rng = np.random.default_rng(seed)
+    names = ('speed', 'slip', 'alpha', 'fz', 'camber')
+    with BagWriter(path, chunk_size=2048) as writer:
+        for w in ('fl', 'rr'):
+            for n in names:
+                writer.add_topic(f'/veh/{w}/{n}', 'std_msgs/msg/Float64')
+        t = 1_700_000_000_000_000_000
+        for i in range(300):
+            t += 10_000_000 if i != 150 else 2_000_000_000    # a 2 s gap: stale inputs
+            for w in ('fl', 'rr'):
+                for n in names:
+                    if n == 'camber' and (not camber or i < 120):
+                        continue
+                    for _ in range(rng.choice([0, 1, 1, 1, 1, 2])):    # drops, repeats
+                        value = {'speed': rng.uniform(5, 30), 'slip': rng.uniform(-0.3, 0.6),
+                                 'alpha': rng.uniform(-0.1, 0.1),
+                                 'fz': rng.uniform(2000, 6000),
+                                 'camber': rng.uniform(-0.05, 0.05)}[n]
+                        stamp = t + int(rng.choice([0, 0, 1, 3_000_000]))
+                        writer.write(f'/veh/{w}/{n}', b'\x00\x01\x00\x00'
+                                     + np.float64(value).tobytes(), stamp)
+
+
+def _replay_both(path, monkeypatch, **kwargs):
+    from tyre_ros.bag import open_bag
+    from tyre_ros.replay import columnar
+    from tyre_ros.replay.engine import run_replay
+    from tyre_ros.replay.inputs import resolve
+    with open_bag(path) as bag:
+        fast = run_replay(bag, resolve(bag), **kwargs)
+    with monkeypatch.context() as m:
+        m.setattr(columnar, 'applies', lambda *a: False)
+        with open_bag(path) as bag:
+            slow = run_replay(bag, resolve(bag), **kwargs)
+    return fast, slow
+
+
+def _same(fast, slow) -> None:
+    assert fast.wheels.keys() == slow.wheels.keys()
+    for wheel, a in fast.wheels.items():
+        b = slow.wheels[wheel]
+        assert a.t_ns.tobytes() == b.t_ns.tobytes()
+        for name in a.inputs:
+            assert a.inputs[name].tobytes() == b.inputs[name].tobytes(), name
+        ta, va = a.wrenches()
+        tb, vb = b.wrenches()
+        assert ta.tobytes() == tb.tobytes() and va.tobytes() == vb.tobytes()
+        for name in ('status', 'fx', 'mz', 'regime'):
+            assert a.column(name).tobytes() == b.column(name).tobytes(), name
+
+
+@pytest.mark.parametrize('policy', POLICIES)
+@pytest.mark.parametrize('seed,camber,timeout,exact', [(1, True, 0.5, True),
+                                                        (2, False, 0.012, True),
+                                                        (3, True, 0.012, False)])
+def test_engine_columnar_equals_sequential(tmp_path, monkeypatch, seed, camber, policy,
+                                           timeout, exact) -> None:
+    path = tmp_path / 'rec'
+    _messy_bag(path, seed, camber)
+    fast, slow = _replay_both(path, monkeypatch, exact=exact,
+                              overrides={'publish_on': policy, 'input_timeout': timeout})
+    assert fast.samples > 0
+    _same(fast, slow)
+
+
+def test_engine_columnar_with_a_constant_and_own_timeout(tmp_path, monkeypatch) -> None:
+    from tyre_ros.bag import open_bag
+    from tyre_ros.replay import columnar
+    from tyre_ros.replay.engine import run_replay
+    from tyre_ros.replay.inputs import resolve
+    path = tmp_path / 'rec'
+    _messy_bag(path, 7, True)
+    runs = []
+    for applies in (columnar.applies, lambda *a: False):
+        with monkeypatch.context() as m:
+            m.setattr(columnar, 'applies', applies)
+            with open_bag(path) as bag:
+                layout = resolve(bag, ['rr.fz=4100'])
+                runs.append(run_replay(bag, layout, overrides={'timeout.camber': 0.0,
+                                                               'timeout.slip': 0.02}))
+    _same(*runs)

@@ -217,6 +217,12 @@ def run_replay(bag: Bag, layout: Layout, *, overrides: Mapping[str, Any] | None 
     for wheel, name, value in events.constants:
         sync.set_constant(wheel, name, value)
     ticks = _ticks(policy, events, wrench_topics, values, notes)
+    from tyre_ros.replay import columnar
+    if columnar.applies(pending, values):
+        # one parameter set, steady: the columnar path (same samples as InputSync's)
+        aligned = columnar.align_events(layout.wheels, events, policy, values, ticks)
+        return Replay(layout, segments, _evaluate_columns(aligned, segments[0], exact),
+                      policy, bool(node_name), notes)
     samples: list[tuple[Any, int]] = []
     calls: list[int] = []         #: index in ``samples`` where each node computation starts
     reset_marks: list[int] = []   #: index in ``samples`` before which a reset happened
@@ -333,6 +339,22 @@ def _evaluate(wheels: Sequence[str], samples: list[tuple[Any, int]], segments: l
                 fz=inputs['fz'][idx], camber=inputs['camber'][idx],
                 path='scalar' if exact else 'auto')
             replay.results.append((idx, result))
+        out[wheel] = replay
+    return out
+
+
+def _evaluate_columns(aligned: Mapping[str, tuple[npt.NDArray[np.int64],
+                                                   dict[str, npt.NDArray[np.float64]]]],
+                      segment: Segment, exact: bool) -> dict[str, WheelReplay]:
+    """``_evaluate`` for the columnar path: one segment, each wheel in one model call."""
+    out: dict[str, WheelReplay] = {}
+    for wheel, (t, inputs) in aligned.items():
+        replay = WheelReplay(wheel, t, inputs, np.zeros(t.size, dtype=np.int32))
+        if t.size:
+            result = segment.model.evaluate(
+                vx=inputs['speed'], slip=inputs['slip'], alpha=inputs['alpha'],
+                fz=inputs['fz'], camber=inputs['camber'], path='scalar' if exact else 'auto')
+            replay.results.append((np.arange(t.size, dtype=np.intp), result))
         out[wheel] = replay
     return out
 
