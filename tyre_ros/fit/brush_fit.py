@@ -42,6 +42,9 @@ CHANNELS: Final[tuple[str, ...]] = ('fx', 'fy', 'mz')
 CORRELATION_LIMIT: Final[float] = 0.99
 #: relative standard error above which a parameter is reported as not identifiable.
 REL_STD_LIMIT: Final[float] = 1.0
+#: relative standard error above which an identifiable parameter is "poorly determined":
+#: its 95 % interval (two standard errors) is wider than +-2 %.
+POOR_REL_STD: Final[float] = 0.01
 #: singular values below this fraction of the largest (unit-norm columns) are a null space.
 NULL_SPACE_RTOL: Final[float] = 1e-7
 #: normalised residual given to a sample the trial parameters cannot evaluate.
@@ -99,6 +102,23 @@ class FitResult:
     def identified(self) -> tuple[str, ...]:
         """The free parameters the data determine."""
         return tuple(n for n in self.free if n not in self.unidentifiable)
+
+    def relative_std(self, name: str) -> float:
+        """Standard error of ``name`` relative to its value (NaN when undefined)."""
+        value = abs(getattr(self.params, name))
+        std = self.std_errors[name]
+        return std / value if value > 0.0 and math.isfinite(std) else math.nan
+
+    @property
+    def poorly_determined(self) -> tuple[str, ...]:
+        """Identified parameters whose relative standard error exceeds ``POOR_REL_STD``
+        (with noise-free data none: the residual, hence every standard error, is ~0)."""
+        return tuple(n for n in self.identified if self.relative_std(n) > POOR_REL_STD)
+
+    @property
+    def well_determined(self) -> tuple[str, ...]:
+        """Identified parameters known to better than ``POOR_REL_STD`` (one sigma)."""
+        return tuple(n for n in self.identified if n not in self.poorly_determined)
 
 
 def _closest(key: str, known: Iterable[str]) -> str:

@@ -85,6 +85,10 @@ def format_table(result: FitResult, *, fixed_notes: Mapping[str, str] | None = N
         out += [f'  {k}: {v}' for k, v in result.unidentifiable.items()]
     else:
         out.append('every fitted parameter is identified by the data')
+    poor = result.poorly_determined
+    if poor:
+        out.append('poorly determined (standard error > 1 % of the value): ' + ', '.join(
+            f'{n} ({result.relative_std(n):.1%})' for n in poor))
     corr = result.correlation
     pairs = []
     for i in range(len(result.free)):
