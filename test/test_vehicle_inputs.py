@@ -218,6 +218,13 @@ def test_vehicle_wrench_by_hand() -> None:
     assert 2 * math.atan2(pose.qz, pose.qw) == pytest.approx(0.3)
 
 
+def float64_raw(value: float) -> bytes:
+    return b'\x00\x01\x00\x00' + struct.pack('<d', value)
+
+
+TIR = PARAMS.parent / 'tyres' / 'pacejka2012_205_60R15.tir'
+
+
 # --- a node in this process ---------------------------------------------------------------------
 
 @pytest.fixture
@@ -413,13 +420,14 @@ def test_bad_vehicle_parameter_stops_start_up_naming_the_key() -> None:
         rclpy.try_shutdown(context=context)
 
 
-@pytest.mark.parametrize('policy,dynamics', [('timer', 'steady'), ('any_input', 'steady'),
-                                             ('all_inputs', 'steady'),
-                                             ('all_inputs', 'relaxation')])
-def test_in_process_recording_replays_bit_for_bit(policy: str, dynamics: str,
+@pytest.mark.parametrize('policy,dynamics,model', [
+    ('timer', 'steady', 'brush'), ('any_input', 'steady', 'magic_formula'),
+    ('all_inputs', 'steady', 'brush'), ('all_inputs', 'relaxation', 'brush')])
+def test_in_process_recording_replays_bit_for_bit(policy: str, dynamics: str, model: str,
                                                   tmp_path: Any) -> None:
     """A node in this process, recording, fed vehicle messages with jittered receive times,
-    a gap longer than the timeouts, a joint missing for a while and a latched IMU (timer
+    a gap longer than the timeouts, a joint missing for a while, a latched IMU, a camber
+    published once (fl, ``timeout.camber: 0``) and one published every tick (fr) (timer
     mode: ticks called by the test); the replay reproduces every wrench and vehicle wrench."""
     import time
 
@@ -432,7 +440,9 @@ def test_in_process_recording_replays_bit_for_bit(policy: str, dynamics: str,
         'tyre_node', '--ros-args', '--params-file', str(PARAMS), '-p', 'inputs:=vehicle',
         '-p', f'publish_on:={policy}', '-p', f'record.path:={bag_dir}',
         '-p', 'timeout.imu:=0.0', '-p', 'timeout.joint_states:=0.2',
-        '-p', f'dynamics:={dynamics}', '-r', 'odom:=/localization/odom'])
+        '-p', f'dynamics:={dynamics}', '-r', 'odom:=/localization/odom',
+        '-p', f'model:={model}', '-p', f'magic_formula.tir_file:={TIR}',
+        '-p', 'timeout.camber:=0.0'])
     node = TyreNode(context=context)
     front = node._vehicle
     clock = [time.time_ns() + S]
@@ -440,7 +450,11 @@ def test_in_process_recording_replays_bit_for_bit(policy: str, dynamics: str,
     rng = np.random.default_rng(5)
     try:
         front._on_imu(imu(clock[0], -1.0, 2.5))
+        cambers = {'fl': [0.02], 'fr': []}
+        front._on_camber(0, 'fl/camber', float64_raw(0.02))
         for k in range(300):
+            cambers['fr'].append(-0.01 - 0.0001 * k)
+            front._on_camber(1, 'fr/camber', float64_raw(cambers['fr'][-1]))
             clock[0] += int(rng.integers(1_000_000, 9_000_000))
             if k == 150:
                 clock[0] += 800_000_000          # a gap: everything stale
@@ -473,6 +487,9 @@ def test_in_process_recording_replays_bit_for_bit(policy: str, dynamics: str,
     assert all(n > 50 for n in counts.values()), comparison.text()
     assert counts['fl'] < counts['fr'], counts          # fl's joint went stale for a while
     assert all(s.values['dynamics'] == dynamics for s in replay.segments)
+    assert set(replay.wheels['fl'].inputs['camber'].tolist()) == {0.02}
+    assert set(replay.wheels['fr'].inputs['camber'].tolist()) <= set(cambers['fr'])
+    assert set(replay.wheels['rl'].inputs['camber'].tolist()) == {0.0}
     assert replay.wrench_t_ns.tolist() == rec_t.tolist() and rec_t.size > 50
     assert np.array_equal(replay.wrench, rec_v)
 

@@ -38,8 +38,10 @@ from typing import Any, Final, NamedTuple
 
 #: ``publish_on`` values (the same as ``InputSync``'s).
 POLICIES: Final[tuple[str, ...]] = ('all_inputs', 'any_input', 'timer')
-#: The inputs with a timeout each.
+#: The whole-vehicle inputs.
 VEHICLE_INPUTS: Final[tuple[str, ...]] = ('odom', 'joint_states', 'imu')
+#: The inputs with a timeout each: those, and the optional per-wheel camber.
+TIMED_INPUTS: Final[tuple[str, ...]] = VEHICLE_INPUTS + ('camber',)
 #: Largest steer angle magnitude accepted (exclusive), rad.
 STEER_LIMIT: Final[float] = 0.5 * math.pi
 
@@ -66,7 +68,8 @@ class VehicleInput(NamedTuple):
     steer: tuple[float, ...]          #: road-wheel steer per wheel [rad]; NaN if unknown
     ax: float                         #: body acceleration [m/s^2] (0 without an IMU)
     ay: float
-    active: tuple[bool, ...]          #: per wheel: False = a stale joint withholds it
+    active: tuple[bool, ...]          #: per wheel: False = a stale input withholds it
+    camber: tuple[float, ...] = ()    #: per wheel [rad] (0 until one is received)
 
 
 @dataclass
@@ -91,12 +94,12 @@ class VehicleSync:
     wheel_joints: Sequence[str]
     steer_joints: Sequence[str]
     policy: str = 'all_inputs'
-    timeouts: dict[str, float] = field(default_factory=lambda: dict.fromkeys(VEHICLE_INPUTS,
+    timeouts: dict[str, float] = field(default_factory=lambda: dict.fromkeys(TIMED_INPUTS,
                                                                               0.5))
     #: last problem per subject ('odom', 'imu', a joint name, 'joint_states'), for diagnostics
     problems: dict[str, str] = field(default_factory=dict)
     #: how many messages were received, per input
-    received: dict[str, int] = field(default_factory=lambda: dict.fromkeys(VEHICLE_INPUTS, 0))
+    received: dict[str, int] = field(default_factory=lambda: dict.fromkeys(TIMED_INPUTS, 0))
     #: decisions withheld because odometry or the IMU was stale
     withheld_stale: int = 0
     outputs: int = 0
@@ -120,8 +123,10 @@ class VehicleSync:
         self._spin: dict[str, _Joint] = {j: _Joint() for j in self.wheel_joints}
         self._steer: dict[str, _Joint] = {j: _Joint() for j in self.steer_joints if j}
         self._timeout_ns: dict[str, int] = {}
-        for name in VEHICLE_INPUTS:
+        for name in TIMED_INPUTS:
             self.set_timeout(name, float(self.timeouts.get(name, 0.5)))
+        #: per wheel: the latest camber (optional ``<wheel>/camber`` topics)
+        self._camber: list[_Joint] = [_Joint(value=0.0) for _ in self.wheels]
         self._seq = 0
         self._last_output_seq = _NEVER
         self._odom = (0, 0.0, 0.0, 0.0)      # stamp, vx, vy, yaw rate
@@ -136,8 +141,8 @@ class VehicleSync:
 
     def set_timeout(self, name: str, seconds: float) -> None:
         """Timeout of one input [s]; 0 = never stale."""
-        if name not in VEHICLE_INPUTS:
-            raise ValueError(f'unknown input {name!r}; known: {", ".join(VEHICLE_INPUTS)}')
+        if name not in TIMED_INPUTS:
+            raise ValueError(f'unknown input {name!r}; known: {", ".join(TIMED_INPUTS)}')
         if not (seconds >= 0.0 and math.isfinite(seconds)):
             raise ValueError(f'{name} timeout {seconds!r} s must be >= 0 (0 = never stale)')
         self.timeouts[name] = seconds
@@ -215,6 +220,17 @@ class VehicleSync:
         self._imu = (ax, ay)
         self._imu_t = t_ns
 
+    def feed_camber(self, wheel: int, value: float, t_ns: int) -> None:
+        """Record the camber [rad] of wheel ``wheel`` (index; never triggers). From the
+        first camber message on, a stale camber (``timeout.camber``) withholds its wheel, as
+        with the wheel topics."""
+        self.received['camber'] += 1
+        c = self._camber[wheel]
+        c.value = value
+        c.t_ns = t_ns
+        c.seq = 0
+        c.received += 1
+
     def tick(self, t_ns: int) -> VehicleInput | None:
         """Timer decision: a computation from the latest values, stamped ``t_ns``."""
         if self._odom_seq == _NEVER or not self._joint_messages:
@@ -236,6 +252,8 @@ class VehicleSync:
             out.append('imu')
         out += [j for j, s in [*self._spin.items(), *self._steer.items()]
                 if s.seq != _NEVER and self._is_stale('joint_states', s.t_ns, t_ns)]
+        out += [f'{w}/camber' for w, c in zip(self.wheels, self._camber, strict=True)
+                if c.seq != _NEVER and self._is_stale('camber', c.t_ns, t_ns)]
         return out
 
     def ages(self, t_ns: int) -> dict[str, float]:
@@ -285,7 +303,10 @@ class VehicleSync:
         steers = []
         active = []
         usable = False     # a wheel whose joints are all received and fresh
-        for wheel_joint, steer_joint in zip(self.wheel_joints, self.steer_joints, strict=True):
+        cambers = []
+        for wheel_joint, steer_joint, camber in zip(self.wheel_joints, self.steer_joints,
+                                                    self._camber, strict=True):
+            cambers.append(camber.value)
             s = spin[wheel_joint]
             stale = s.seq != _NEVER and self._is_stale('joint_states', s.t_ns, t_ns)
             seen = s.seq != _NEVER
@@ -298,6 +319,8 @@ class VehicleSync:
                 seen = seen and d.seq != _NEVER
             else:
                 steers.append(0.0)
+            if camber.seq != _NEVER and self._is_stale('camber', camber.t_ns, t_ns):
+                stale = True
             active.append(not stale)
             usable = usable or (seen and not stale)
         if not usable:   # every wheel's joints stale or missing: wait for joint states
@@ -308,4 +331,4 @@ class VehicleSync:
         _, vx, vy, yaw_rate = self._odom
         ax, ay = self._imu
         return VehicleInput(stamp_ns, t_ns, vx, vy, yaw_rate, tuple(speeds), tuple(steers),
-                            ax, ay, tuple(active))
+                            ax, ay, tuple(active), tuple(cambers))

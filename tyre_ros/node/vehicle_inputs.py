@@ -34,6 +34,7 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Float64
 
 from tyre_ros.bag.vehicle_msgs import (
     IMU,
@@ -47,6 +48,7 @@ from tyre_ros.core.conventions import status_text, wrench_fz
 from tyre_ros.core.sync import Sample
 from tyre_ros.core.vehicle_frames import Wrench, contact_poses, vehicle_wrench
 from tyre_ros.core.vehicle_sync import (
+    TIMED_INPUTS,
     VEHICLE_INPUTS,
     VehicleInput,
     VehicleSync,
@@ -54,7 +56,7 @@ from tyre_ros.core.vehicle_sync import (
 )
 from tyre_ros.node.diagnostics import ERROR, OK, STALE, WARN, WheelCounters
 from tyre_ros.node.input_options import input_qos
-from tyre_ros.node.messages import WrenchStampedEncoder
+from tyre_ros.node.messages import WrenchStampedEncoder, float64_value
 
 if TYPE_CHECKING:
     from tyre_ros.node.tyre_node import TyreNode
@@ -64,6 +66,7 @@ VEHICLE_PREFIX: Final[str] = 'vehicle.'
 STATE_KEYS: Final[tuple[str, ...]] = ('wheel_state.vx', 'wheel_state.slip',
                                       'wheel_state.alpha', 'wheel_state.fz',
                                       'wheel_state.steer', 'wheel_state.wheel_speed')
+FLOAT64: Final[str] = 'std_msgs/msg/Float64'
 INPUT_TYPES: Final[dict[str, tuple[Any, str]]] = {
     'odom': (Odometry, ODOMETRY), 'joint_states': (JointState, JOINT_STATE), 'imu': (Imu, IMU)}
 
@@ -114,7 +117,7 @@ def make_sync(vehicle: Any, values: Mapping[str, Any]) -> VehicleSync:
     """The aligner for ``vehicle`` with the node settings (policy, timeouts)."""
     return VehicleSync(vehicle.wheels, vehicle.wheel_joints, vehicle.steer_joints,
                        policy=str(values['publish_on']),
-                       timeouts={n: effective_timeout(values, n) for n in VEHICLE_INPUTS})
+                       timeouts={n: effective_timeout(values, n) for n in TIMED_INPUTS})
 
 
 # --- one computation, shared with the replay ----------------------------------------------------
@@ -141,7 +144,8 @@ def derive_samples(vehicle: Any, trigger: VehicleInput
             rejected.append((i, int(status[i])))
             continue
         samples.append(Sample(wheel, trigger.stamp_ns, float(vx[i]), float(slip[i]),
-                              float(alpha[i]), float(fz[i])))
+                              float(alpha[i]), float(fz[i]),
+                              trigger.camber[i] if trigger.camber else 0.0))
         for key, value in zip(STATE_KEYS, (vx[i], slip[i], alpha[i], fz[i], trigger.steer[i],
                                            trigger.wheel_speed[i]), strict=True):
             columns[key].append(float(value))
@@ -196,6 +200,16 @@ class VehicleFrontEnd:
             self.subscriptions[name] = sub
             self.topic_names[name] = sub.topic_name
             self.qos[name] = qos
+        # optional per-wheel camber (Float64, as in wheel-topic mode; 0 until received)
+        camber_qos = input_qos(base_qos, 'camber', values)
+        for index, wheel in enumerate(self.wheels):
+            def on_camber(raw: bytes, index: int = index, key: str = f'{wheel}/camber') -> None:
+                self._on_camber(index, key, raw)
+            sub = node.create_subscription(Float64, f'{wheel}/camber', on_camber, camber_qos,
+                                           raw=True)
+            self.subscriptions[f'{wheel}/camber'] = sub
+            self.topic_names[f'{wheel}/camber'] = sub.topic_name
+            self.qos[f'{wheel}/camber'] = camber_qos
         base = str(self.vehicle.base_frame)
         self.wrench_pub = node.create_publisher(WrenchStamped, 'vehicle_wrench', output_qos)
         self.wrench_enc = WrenchStampedEncoder(base)
@@ -216,11 +230,14 @@ class VehicleFrontEnd:
     def register_recording(self, recorder: Any) -> None:
         for name, (_, type_name) in INPUT_TYPES.items():
             recorder.add_topic(self.topic_names[name], type_name, self.qos[name])
+        for wheel in self.wheels:
+            key = f'{wheel}/camber'
+            recorder.add_topic(self.topic_names[key], FLOAT64, self.qos[key])
         recorder.add_topic(self.wrench_pub.topic_name, 'geometry_msgs/msg/WrenchStamped',
                            self.wrench_pub.qos_profile)
 
     def set_timeouts(self, values: Mapping[str, Any]) -> None:
-        for name in VEHICLE_INPUTS:
+        for name in TIMED_INPUTS:
             self.sync.set_timeout(name, effective_timeout(values, name))
 
     # --- inputs ------------------------------------------------------------------------------
@@ -284,6 +301,17 @@ class VehicleFrontEnd:
             self._bad('imu', exc)
             return
         self.sync.feed_imu(m.stamp_ns, m.ax, m.ay, t_ns)
+        self._report_if_due()
+
+    def _on_camber(self, index: int, key: str, raw: bytes) -> None:
+        t_ns = self._receive(key, raw)
+        try:
+            value = float64_value(raw)
+        except ValueError as exc:
+            self.node.get_logger().warning(f'{self.topic_names[key]}: {exc}; taken as NaN',
+                                           throttle_duration_sec=5.0)
+            value = float('nan')
+        self.sync.feed_camber(index, value, t_ns)
         self._report_if_due()
 
     def on_tick(self) -> None:

@@ -22,6 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from tyre_ros.bag import Bag
+from tyre_ros.bag.cdr_write import float64_value
 from tyre_ros.bag.errors import BagError
 from tyre_ros.bag.vehicle_msgs import (
     IMU,
@@ -35,6 +36,7 @@ from tyre_ros.core.conventions import Status, wrench_fz
 from tyre_ros.core.sync import InputSync, Sample
 from tyre_ros.core.vehicle_frames import Wrench, vehicle_wrench
 from tyre_ros.core.vehicle_sync import (
+    TIMED_INPUTS,
     VEHICLE_INPUTS,
     VehicleInput,
     VehicleSync,
@@ -47,6 +49,7 @@ VEHICLE_PREFIX = 'vehicle.'
 STATE_KEYS = ('wheel_state.vx', 'wheel_state.slip', 'wheel_state.alpha', 'wheel_state.fz',
               'wheel_state.steer', 'wheel_state.wheel_speed')
 _TYPES = {'odom': ODOMETRY, 'joint_states': JOINT_STATE, 'imu': IMU}
+FLOAT64 = 'std_msgs/msg/Float64'
 _SUFFIX = {'odom': 'odom', 'joint_states': 'joint_states', 'imu': 'imu'}
 
 
@@ -137,12 +140,19 @@ def run_vehicle_replay(bag: Bag, *, vehicle: Any = None, topics: VehicleTopics |
     inputs = {topics.odom: 'odom', topics.joint_states: 'joint_states'}
     if topics.imu:
         inputs[topics.imu] = 'imu'
+    # per-wheel camber topics (<ns>/<wheel>/camber, Float64): which are used is known once
+    # the namespace and the wheels are
+    for name, info in bag.topics.items():
+        if name.endswith('/camber') and info.msg_type == FLOAT64 and name not in inputs:
+            inputs[name] = 'camber'
     wanted = [*inputs, engine.PARAMETER_EVENTS, *reset_topics]
     stream: list[tuple[int, int, str, bytes]] = []
     others: dict[str, list[tuple[int, int, bytes]]] = {t: [] for t in wanted}
     for n, msg in enumerate(bag.messages(wanted)):
         if msg.topic in inputs:
-            stream.append((n, msg.log_time_ns, inputs[msg.topic], bytes(msg.data)))
+            kind = inputs[msg.topic]
+            stream.append((n, msg.log_time_ns, kind if kind != 'camber' else msg.topic,
+                           bytes(msg.data)))
         else:
             others[msg.topic].append((n, msg.log_time_ns, bytes(msg.data)))
         if progress is not None and n % 65536 == 0:
@@ -168,7 +178,12 @@ def run_vehicle_replay(bag: Bag, *, vehicle: Any = None, topics: VehicleTopics |
     segments = [engine.Segment(0, None, dict(values), model)]
     policy = str(values['publish_on'])
     sync = VehicleSync(car.wheels, car.wheel_joints, car.steer_joints, policy=policy,
-                       timeouts={n: effective_timeout(values, n) for n in VEHICLE_INPUTS})
+                       timeouts={n: effective_timeout(values, n) for n in TIMED_INPUTS})
+    camber_of = {f'{namespace}/{w}/camber': i for i, w in enumerate(car.wheels)}
+    stream = [e for e in stream if e[2] in _TYPES or e[2] in camber_of]
+    if any(e[2] in camber_of for e in stream):
+        notes.append('camber from ' + ', '.join(sorted({e[2] for e in stream
+                                                         if e[2] in camber_of})))
     scratch = InputSync(car.wheels, policy, float(values['input_timeout']))
     ticks = _ticks(policy, bag, namespace, car.wheels, values, stream, notes)
 
@@ -204,7 +219,7 @@ def run_vehicle_replay(bag: Bag, *, vehicle: Any = None, topics: VehicleTopics |
             if o_p == first:
                 seg = engine._apply(pending[p_i], values, overrides, builder, scratch,
                                     segments, notes)
-                for name in VEHICLE_INPUTS:
+                for name in TIMED_INPUTS:
                     sync.set_timeout(name, effective_timeout(values, name))
                 p_i += 1
             elif o_r == first:
@@ -226,6 +241,13 @@ def run_vehicle_replay(bag: Bag, *, vehicle: Any = None, topics: VehicleTopics |
             elif name == 'joint_states':
                 j = decode_joint_state(raw)
                 trigger = sync.feed_joints(j.stamp_ns, j.names, j.position, j.velocity, t_ns)
+            elif name in camber_of:
+                try:
+                    value = float64_value(raw)
+                except ValueError:          # as the node: taken as NaN
+                    value = float('nan')
+                sync.feed_camber(camber_of[name], value, t_ns)
+                trigger = None
             else:
                 m = decode_imu(raw)
                 sync.feed_imu(m.stamp_ns, m.ax, m.ay, t_ns)
