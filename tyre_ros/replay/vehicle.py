@@ -346,7 +346,9 @@ def wants_vehicle(bag: Bag, args: Any) -> bool:
     if getattr(args, 'maps', None):
         return False
     from tyre_ros.replay.inputs import discover
-    return not discover(bag) and bool(_of_type(bag, ODOMETRY)) and bool(
+    wheel_inputs = any(names - {'camber'} for wheels in discover(bag).values()
+                       for names in wheels.values())   # camber alone: a vehicle recording
+    return not wheel_inputs and bool(_of_type(bag, ODOMETRY)) and bool(
         _of_type(bag, JOINT_STATE))
 
 
