@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Iterator
+from typing import Any
 
 import pytest
 import rclpy
@@ -50,7 +51,10 @@ def test_patches_follow_the_queued_work(node: TyreNode) -> None:
     """A computation publishes its wrench at once and posts its patch as one task that the
     executor runs next; without an executor the patch goes out at once."""
     published: list[str] = []
-    node._publish_raw = lambda pub, raw, t_ns: published.append(pub.topic_name)  # type: ignore
+    def record(pub: Any, raw: bytes, t_ns: int) -> None:
+        if pub.topic_name != '/diagnostics':  # due once a second, from any thread
+            published.append(pub.topic_name)
+    node._publish_raw = record  # type: ignore[method-assign]
     callbacks = {key: sub.callback for key, sub in node._subscriptions_by_input.items()}
     tick = {'speed': 10.0, 'slip': 0.02, 'alpha': 0.03, 'fz': 3000.0}
 

@@ -13,6 +13,7 @@ the nominal period: a report that comes late does not inflate them.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -59,6 +60,48 @@ class ReportClock:
         self.last_ns = now
         self.due_ns = now + self.period_ns
         return elapsed
+
+
+class ReportGuard:
+    """A thread that publishes the report when the executor is late with it.
+
+    After a flood the EventsExecutor drains its backlog of events whose messages DDS has
+    already dropped: no input callback runs and the timer waits behind them, for seconds.
+    The executor releases the GIL between events, so this thread gets to run: every
+    ``poll_s`` it looks at the clock and calls ``publish`` (which must serialise itself
+    against the executor's own reports) once the report is ``lateness_s`` overdue. It never
+    runs while the executor keeps up.
+    """
+
+    def __init__(self, clock: ReportClock, publish: Callable[[], object], *,
+                 lateness_s: float = 0.5, poll_s: float = 0.25) -> None:
+        self._clock = clock
+        self._publish = publish
+        self._lateness_ns = round(lateness_s * 1e9)
+        self._poll_s = poll_s
+        self._stop = threading.Event()
+        self.published = 0  #: reports this thread published
+        self._thread = threading.Thread(target=self._run, name='tyre_node-diagnostics-guard',
+                                        daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop and join the thread (idempotent)."""
+        self._stop.set()
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            self._thread.join()
+
+    def _run(self) -> None:
+        while not self._stop.wait(self._poll_s):
+            if time.monotonic_ns() < self._clock.due_ns + self._lateness_ns:
+                continue
+            try:
+                self._publish()
+            except Exception:  # noqa: BLE001 - e.g. the context shut down: stop quietly
+                return
+            self.published += 1
 
 
 @dataclass

@@ -24,6 +24,7 @@ the wheel states it derives go through ``_compute`` like the topic samples, and 
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable, Mapping
 from typing import Any, Final, Protocol
@@ -46,7 +47,7 @@ from tyre_ros.core.errors import TyreModelError
 from tyre_ros.core.models import ModelResult, TyreModel
 from tyre_ros.core.sync import ALL_INPUTS, InputSync, Sample
 from tyre_ros.node import ros_params
-from tyre_ros.node.diagnostics import ReportClock, WheelCounters, wheel_status
+from tyre_ros.node.diagnostics import ReportClock, ReportGuard, WheelCounters, wheel_status
 from tyre_ros.node.messages import PatchEncoder, WrenchStampedEncoder, float64_value
 from tyre_ros.node.input_options import apply_timeouts, input_qos
 
@@ -153,7 +154,9 @@ class TyreNode(Node):
         #: the report schedule; the timer runs 4x faster and reports when one is due, and
         #: ``_on_input`` reports when due too (a flood delays timers: see ReportClock)
         self._report = ReportClock(DIAGNOSTICS_PERIOD)
+        self._diag_lock = threading.Lock()  # the executor and the guard thread both report
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD / 4, self._publish_diagnostics)
+        self._diag_guard = ReportGuard(self._report, self._publish_diagnostics)
         self._duplicate_timer: Any = self.create_timer(DUPLICATE_CHECK_DELAY,
                                                        self._check_duplicate_name)
         self._tick_timer = None
@@ -164,6 +167,7 @@ class TyreNode(Node):
             f'serving wheels {", ".join(self._wheels)} with the {self._model_text()} model, '
             f'publish_on={values["publish_on"]}, inputs {values["qos.reliability"]} '
             f'depth {values["qos.depth"]}')
+        self._diag_guard.start()
 
     def _use_sim_time(self, sim: bool) -> None:
         """The node's time source, read once per input: the node clock under
@@ -208,8 +212,8 @@ class TyreNode(Node):
             value = float('nan')
         sample = self._sync.feed(wheel, name, value, t_ns)
         if sample is not None:
-            self._compute((sample,))
-        if time.monotonic_ns() >= self._report.due_ns:  # timers starve under a flood
+            self._compute((sample,))  # looks at the report clock itself
+        elif time.monotonic_ns() >= self._report.due_ns:  # timers starve under a flood
             self._publish_diagnostics()
 
     def _on_tick(self) -> None:
@@ -279,6 +283,8 @@ class TyreNode(Node):
                     pending.append((wheel, s.t_ns, patch_columns, i, model.kind))
         if pending and not task_posted:
             self._post_flush()
+        if time.monotonic_ns() >= self._report.due_ns:  # every computing path (ReportClock)
+            self._publish_diagnostics()
         return result
 
     def _post_flush(self) -> None:
@@ -322,7 +328,12 @@ class TyreNode(Node):
             recorder.on_output(self._topic_names[publisher], raw, t_ns)
 
     def _publish_diagnostics(self) -> None:
-        """One ``/diagnostics`` array, when a report is due (see ``ReportClock``)."""
+        """One ``/diagnostics`` array, when a report is due (see ``ReportClock``); from the
+        executor, or from ``ReportGuard``'s thread when the executor is late."""
+        with self._diag_lock:
+            self._publish_diagnostics_now()
+
+    def _publish_diagnostics_now(self) -> None:
         period_s = self._report.take()
         if period_s is None:
             return
@@ -494,6 +505,7 @@ class TyreNode(Node):
 
     def close(self) -> None:
         """Publish the pending patches, then flush and close the recorder (if any)."""
+        self._diag_guard.stop()
         pending = len(self._pending_patches)
         try:
             self._flush_patches()
