@@ -131,6 +131,11 @@ def test_fit_to_tir_within_five_percent(path: Path, tmp_path: Path,
     tyre = load_tir(path)
     assert params.unloaded_radius == tyre['UNLOADED_RADIUS']
     assert params.vertical_stiffness == tyre['VERTICAL_STIFFNESS']
+    assert params.cpy_reference_load == params.mu_reference_load == tyre['FNOMIN']
+    for key, name in (('LONGITUDINAL_STIFFNESS', 'carcass_stiffness_x'),
+                      ('LATERAL_STIFFNESS', 'carcass_stiffness_y')):
+        want = tyre[key] if tyre.given(key) else getattr(BrushParams(), name)
+        assert getattr(params, name) == want, name
     samples = samples_from_tir(tyre)
     model = predict(params, samples)
     pure = (samples.slip == 0.0) | (samples.alpha == 0.0)

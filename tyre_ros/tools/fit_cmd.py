@@ -101,6 +101,12 @@ def run(args: argparse.Namespace) -> int:
             notes['vertical_stiffness'] = 'VERTICAL_STIFFNESS of the file'
         else:
             notes['vertical_stiffness'] = 'the file has no VERTICAL_STIFFNESS'
+        for key, name in (('LONGITUDINAL_STIFFNESS', 'carcass_stiffness_x'),
+                          ('LATERAL_STIFFNESS', 'carcass_stiffness_y')):
+            value = tyre.get(key)
+            if tyre.given(key) and value is not None and value > 0.0:
+                auto[name] = float(value)  # dynamics only: the steady fit ignores them
+                notes[name] = f'{key} of the file (tyre dynamics only)'
         auto['cpy_reference_load'] = auto['mu_reference_load'] = fnomin
         notes['cpy_reference_load'] = notes['mu_reference_load'] = 'FNOMIN of the file'
     else:
