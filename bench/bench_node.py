@@ -173,6 +173,11 @@ def run_executor(executor: str, rates: list[float], duration: float,
     ex.add_node(rx)
     rows = []
     try:
+        deadline = time.monotonic() + 30.0  # the node's wrenches matched before any tick (a
+        while any(sub.get_publisher_count() == 0 for sub in subs):  # slow start lost the
+            if time.monotonic() > deadline:                       # first ticks)
+                raise SystemExit('the node did not appear')
+            ex.spin_once(timeout_sec=0.05)
         for rate in rates:
             for w in WHEELS:
                 received[w].clear()
