@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -209,6 +210,8 @@ def main() -> None:
     parser.add_argument('--duration', type=float, default=4.0, help='s per rate')
     parser.add_argument('--modes', nargs='+', default=['baseline', 'wheel_topics', 'vehicle'],
                         choices=['baseline', 'wheel_topics', 'vehicle'])
+    parser.add_argument('--repeat', type=int, default=1,
+                        help='runs of the whole sequence; prints medians per mode and rate')
     parser.add_argument('--ns', default='')
     parser.add_argument('--rate', type=float, default=500.0)
     parser.add_argument('--out', default='')
@@ -218,12 +221,28 @@ def main() -> None:
         return
     print(f'tyre_node vehicle-mode benchmark: {args.duration:g} s per rate, '
           f'{os.cpu_count()} cores, EventsExecutor, reliable; repo {REPO}')
-    for mode in args.modes:
-        if mode == 'vehicle':
-            run_vehicle(args.rates, args.duration)
-        else:   # bench_node's own harness: 16 Float64 topics per tick
-            bench_node.run_executor('baseline' if mode == 'baseline' else 'events',
-                                    args.rates, args.duration)
+    results: dict[tuple[str, float], list[dict[str, float]]] = {}
+    for _ in range(args.repeat):
+        for mode in args.modes:   # interleaved: a slow spell of the machine hits every mode
+            if mode == 'vehicle':
+                rows = run_vehicle(args.rates, args.duration)
+            else:   # bench_node's own harness: 16 Float64 topics per tick
+                rows = bench_node.run_executor('baseline' if mode == 'baseline' else 'events',
+                                               args.rates, args.duration)
+            for row in rows:
+                results.setdefault((mode, row['rate']), []).append(row)
+    if args.repeat > 1:
+        print(f'medians over {args.repeat} runs (lost = wheel-ticks; stamp = from the input '
+              'stamp, for the 16-topic modes from the receive time of the last input):')
+        for (mode, rate), rows in results.items():
+            med = {k: statistics.median(r[k] for r in rows)
+                   for k in ('lost', 'p50_ms', 'p99_ms', 'stamp_p50_ms', 'stamp_p99_ms', 'cpu')}
+            p99 = sorted(r['p99_ms'] for r in rows)
+            print(f'  {mode:13s} {rate:6.0f} Hz  lost {med["lost"]:6.0f} (runs with loss '
+                  f'{sum(r["lost"] > 0 for r in rows)}/{len(rows)})  p50 {med["p50_ms"]:.3f} ms'
+                  f'  p99 {med["p99_ms"]:.3f} ms ({p99[0]:.2f}-{p99[-1]:.2f})  stamp p50 '
+                  f'{med["stamp_p50_ms"]:.3f} / p99 {med["stamp_p99_ms"]:.3f} ms  CPU '
+                  f'{med["cpu"]:.0f} %', flush=True)
 
 
 if __name__ == '__main__':
