@@ -183,3 +183,120 @@ def test_engine_columnar_with_a_constant_and_own_timeout(tmp_path, monkeypatch) 
                 runs.append(run_replay(bag, layout, overrides={'timeout.camber': 0.0,
                                                                'timeout.slip': 0.02}))
     _same(*runs)
+
+
+# --- the reader: whole chunks with numpy = message by message ------------------------------
+
+def _collect_both(path, monkeypatch, maps=()):
+    """(fast, slow) as (Events or the error text, skips, warnings)."""
+    from tyre_ros.bag import BagError, open_bag
+    from tyre_ros.replay import columnar_read
+    from tyre_ros.replay.inputs import collect, resolve
+    used = []
+    real = columnar_read.collect_columnar
+
+    def spy(*a, **k):
+        out = real(*a, **k)
+        used.append(out is not None)
+        return out
+
+    results = []
+    for fn in (spy, lambda *a, **k: None):
+        with monkeypatch.context() as m:
+            m.setattr(columnar_read, 'collect_columnar', fn)
+            try:
+                with open_bag(path) as bag:
+                    try:
+                        events = collect(bag, resolve(bag, maps), others=['/other', '/none'])
+                    except BagError as exc:
+                        events = str(exc)
+                    skips = [s.text() for s in bag.skips] + [bag.skip_summary()]
+                    results.append((events, skips, list(bag.warnings)))
+            except BagError as exc:
+                results.append((str(exc), [], []))
+    return results[0], results[1], bool(used and used[0])
+
+
+def _same_events(a, b) -> None:
+    ea, eb = a[0], b[0]
+    assert type(ea) is type(eb)
+    if isinstance(ea, str):
+        assert ea == eb
+    else:
+        for name in ('order', 't_ns', 'key', 'value'):
+            assert getattr(ea, name).tobytes() == getattr(eb, name).tobytes(), name
+        assert ea.keys == eb.keys and ea.constants == eb.constants
+        assert ea.others == eb.others
+    assert a[1:] == b[1:]
+
+
+def _bag_with_others(path, compression: str, files: int = 1) -> None:
+    from tyre_ros.bag import BagWriter
+    rng = np.random.default_rng(5)
+    with BagWriter(path, chunk_size=1500, compression=compression) as writer:
+        writer.add_topic('/other', 'std_msgs/msg/String')
+        for w in ('fl', 'rr'):
+            for n in ('speed', 'slip', 'alpha', 'fz'):
+                writer.add_topic(f'/veh/{w}/{n}', 'std_msgs/msg/Float64')
+        for i in range(200):
+            t = 1_000_000_000 + i * 1_000_000
+            for w in ('fl', 'rr'):
+                for n in ('speed', 'slip', 'alpha', 'fz'):
+                    writer.write(f'/veh/{w}/{n}', b'\x00\x01\x00\x00'
+                                 + np.float64(rng.uniform(0.1, 9)).tobytes(),
+                                 t + int(rng.choice([0, 0, 7])))
+            if i % 3 == 0:
+                text = b'x' * int(rng.integers(0, 9))
+                writer.write('/other', b'\x00\x01\x00\x00'
+                             + (len(text) + 1).to_bytes(4, 'little') + text + b'\x00', t + 3)
+
+
+@pytest.mark.parametrize('compression', ['zstd', 'none'])
+def test_columnar_collect_equals_per_message(tmp_path, monkeypatch, compression) -> None:
+    _bag_with_others(tmp_path / 'rec', compression)
+    fast, slow, used = _collect_both(tmp_path / 'rec', monkeypatch)
+    assert used, 'the columnar reader fell back on a clean bag'
+    assert fast[0].others['/other'] and fast[0].others['/none'] == []
+    _same_events(fast, slow)
+    # scaled map, one topic twice, a constant
+    fast, slow, used = _collect_both(tmp_path / 'rec', monkeypatch,
+                                     maps=['fl.fz=/veh/fl/fz*2.5', 'rr.speed=/veh/fl/speed',
+                                           'rr.camber=0.01'])
+    assert used
+    _same_events(fast, slow)
+
+
+def test_chunks_without_message_index_fall_back(tmp_path, monkeypatch) -> None:
+    from tyre_ros.replay import columnar_read
+    _bag_with_others(tmp_path / 'rec', 'zstd')
+    monkeypatch.setattr(columnar_read, '_index_offsets',
+                        lambda *a: (_ for _ in ()).throw(columnar_read.NotColumnar('none')))
+    fast, slow, used = _collect_both(tmp_path / 'rec', monkeypatch)
+    assert used
+    _same_events(fast, slow)
+
+
+def test_damaged_files_read_alike(tmp_path, monkeypatch) -> None:
+    """Truncations, bit flips and header flips: the same events, the same errors, the same
+    skip reports and warnings as the per-message reader."""
+    import random
+    for compression in ('zstd', 'none'):
+        src = tmp_path / f'src_{compression}'
+        _bag_with_others(src, compression)
+        data = next(src.glob('*.mcap')).read_bytes()
+        rng = random.Random(11)
+        for i in range(24):
+            b = bytearray(data)
+            kind = i % 3
+            if kind == 0:
+                b = b[:rng.randrange(len(b) // 4, len(b))]
+            elif kind == 1:
+                for _ in range(rng.randint(1, 3)):
+                    b[rng.randrange(len(b))] ^= 1 << rng.randrange(8)
+            else:
+                at = rng.randrange(8, len(b) - 8)
+                b[at] ^= 0xFF
+            path = tmp_path / f'bad_{compression}_{i}.mcap'
+            path.write_bytes(bytes(b))
+            fast, slow, _ = _collect_both(path, monkeypatch)
+            _same_events(fast, slow)

@@ -209,6 +209,10 @@ class Events:
 def collect(bag: Bag, layout: Layout, others: Sequence[str] = (),
             progress: Callable[[int], None] | None = None) -> Events:
     """Read every input series, and the ``others`` topics, in one pass over the bag."""
+    from tyre_ros.replay.columnar_read import collect_columnar
+    fast = collect_columnar(bag, layout, others, progress)  # whole chunks with numpy
+    if fast is not None:
+        return fast  # type: ignore[no-any-return]
     by_topic: dict[str, list[int]] = {}
     keys: list[tuple[str, str]] = []
     constants: list[tuple[str, str, float]] = []
