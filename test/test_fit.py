@@ -176,6 +176,12 @@ def test_params_file_loads_and_gives_the_fitted_forces(tmp_path: Path) -> None:
     np.testing.assert_allclose(fitted['fx'], s.fx, rtol=0, atol=1e-6 * np.abs(s.fx).max())
     text = out.read_text()
     assert text.count('ros__parameters:') == 1 and '    brush:\n' in text
+    # tyre-ros replay --params takes it as it is: every brush key, the fitted values
+    from tyre_ros.cli import build_parser
+    from tyre_ros.tools.replay import overrides_from_args
+    args = build_parser().parse_args(['replay', 'bag', '--out', str(tmp_path / 'o'),
+                                      '--params', str(out)])
+    assert overrides_from_args(args) == {f'brush.{k}': v for k, v in params.as_dict().items()}
 
 
 def test_params_file_in_a_real_node(tmp_path: Path) -> None:

@@ -74,3 +74,27 @@ def test_fit_report_writes_plots(tmp_path: Path, capsys: pytest.CaptureFixture[s
     paths = _pngs(capsys.readouterr().out)
     assert sorted(p.name for p in paths) == ['carpets.png', 'characteristic.png',
                                              'fit_vs_data.png', 'friction_ellipse.png']
+
+
+def test_fit_report_for_measured_data(tmp_path: Path, capsys: pytest.CaptureFixture[str]
+                                      ) -> None:
+    # combined-slip rows only: fit_vs_data falls back to measured-against-fitted scatter
+    rng = np.random.default_rng(5)
+    n = 300
+    truth = BrushParams(cpx=6.0e6, mu_x0=1.1)
+    slip = rng.uniform(-0.15, 0.15, n)
+    alpha = rng.uniform(0.01, 0.15, n)
+    fz = rng.uniform(2000.0, 6000.0, n)
+    r = evaluate_brush(truth, vx=15.0, slip=slip, alpha=alpha, fz=fz)
+    lines = ['vx,slip,alpha,fz,fx,fy,mz'] + [
+        f'15.0,{slip[i]!r},{alpha[i]!r},{fz[i]!r},{r.fx[i]!r},{r.fy[i]!r},{r.mz[i]!r}'
+        for i in range(n)]
+    src = tmp_path / 'm.csv'
+    src.write_text('\n'.join(lines) + '\n')
+    rep = tmp_path / 'rep'
+    assert main(['fit', '--data', str(src), '--out', str(tmp_path / 'p.yaml'), '--starts',
+                 '1', '--report', str(rep), '--fix', 'cpy_reference_load=4000', '--fix',
+                 'mu_reference_load=4000']) == 0
+    printed = capsys.readouterr().out
+    assert 'Fz=' in printed  # four load bins
+    assert len(_pngs(printed)) == 4

@@ -24,7 +24,7 @@ from scipy.optimize import least_squares
 
 from tyre_ros.core.brush import evaluate_brush
 from tyre_ros.core.errors import TyreModelError
-from tyre_ros.core.params import BRUSH_SCHEMA, SCHEMA_BY_NAME, BrushParams
+from tyre_ros.core.params import SCHEMA_BY_NAME, BrushParams
 
 from .data import Samples
 
@@ -229,7 +229,7 @@ def fit_brush(samples: Samples, *, fixed: Mapping[str, Any] | None = None,
         check_names(free_names, option='free')
         both = [n for n in free_names if n in fixed]
         if both:
-            raise TyreModelError(f'{", ".join(both)} both fixed and free', key=both[0])
+            raise TyreModelError('both fixed and free', key=', '.join(both))
     if not free_names:
         raise TyreModelError('nothing to fit: every parameter is fixed', key='free')
     fixed_values = {n: v for n, v in base.as_dict().items() if n not in free_names}
@@ -300,7 +300,7 @@ def fit_brush(samples: Samples, *, fixed: Mapping[str, Any] | None = None,
     if best is None:
         raise TyreModelError('the fit failed from every start', source=samples.source)
     params = params_of(best.x)
-    stds, corr, unident = _statistics(best, free_names, scale, params, len(targets))
+    stds, corr, unident = _statistics(best, free_names, scale, params)
     model = predict(params, samples)
     errors = _error_table(samples, model, peaks)
     return FitResult(params=params, free=free_names, fixed=fixed_values, errors=errors,
@@ -310,8 +310,8 @@ def fit_brush(samples: Samples, *, fixed: Mapping[str, Any] | None = None,
                      seconds=time.perf_counter() - t0, n_samples=len(samples))
 
 
-def _statistics(res: Any, free: tuple[str, ...], scale: FloatArray, params: BrushParams,
-                n_channels: int) -> tuple[dict[str, float], FloatArray, dict[str, str]]:
+def _statistics(res: Any, free: tuple[str, ...], scale: FloatArray,
+                params: BrushParams) -> tuple[dict[str, float], FloatArray, dict[str, str]]:
     """Standard errors, correlation matrix and unidentifiable parameters from the Jacobian
     at the solution (Gauss-Newton covariance s^2 (J^T J)^-1, through the SVD)."""
     jac = np.asarray(res.jac, dtype=np.float64)
@@ -357,7 +357,6 @@ def _statistics(res: Any, free: tuple[str, ...], scale: FloatArray, params: Brus
         if name not in unident and math.isfinite(std[i]) and std[i] > REL_STD_LIMIT * value:
             unident[name] = (f'standard error {std[i]:.3g} exceeds {REL_STD_LIMIT:.0%} of the '
                              f'value {getattr(params, name):.4g}')
-    del n_channels
     return dict(zip(free, (float(s) for s in std), strict=True)), corr, unident
 
 
@@ -400,4 +399,3 @@ def _error_table(samples: Samples, model: Mapping[str, FloatArray],
 
 __all__ = ['CHANNELS', 'DEFAULT_FREE', 'LOSSES', 'ErrorRow', 'FitResult', 'check_names',
            'fit_brush', 'initial_guess', 'load_groups', 'predict']
-_ = BRUSH_SCHEMA

@@ -38,8 +38,7 @@ class Samples:
     """Operating points and measured (or reference) forces, equal-length 1-D arrays.
 
     ``mz`` is None when the data have no aligning moment; ``weight`` multiplies each row's
-    squared residual (ones when not given); ``kind`` marks each row 0 = free rolling,
-    1 = pure longitudinal, 2 = pure lateral, 3 = combined slip.
+    squared residual (ones when not given); ``notes`` says what was dropped or skipped.
     """
 
     vx: FloatArray
@@ -56,11 +55,6 @@ class Samples:
 
     def __len__(self) -> int:
         return int(self.fx.size)
-
-    @property
-    def kind(self) -> npt.NDArray[np.int8]:
-        k = (self.slip != 0.0).astype(np.int8) + 2 * (self.alpha != 0.0).astype(np.int8)
-        return k
 
     def subset(self, mask: npt.NDArray[np.bool_]) -> Samples:
         """The rows where ``mask`` is True."""

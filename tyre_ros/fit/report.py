@@ -13,7 +13,7 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from tyre_ros.core.params import BRUSH_SCHEMA, SCHEMA_BY_NAME  # noqa: E402
+from tyre_ros.core.params import BRUSH_SCHEMA  # noqa: E402
 
 from .brush_fit import FitResult, load_groups, predict  # noqa: E402
 from .curves import (Carpet, Characteristic, ForceModel, FrictionEllipse,  # noqa: E402
@@ -196,6 +196,7 @@ def plot_fit_vs_data(path: Path, samples: Samples, result: FitResult) -> Path:
             if data is None:
                 ax.set_visible(False)
                 continue
+            unit = 'N·m' if ch == 'mz' else 'N'
             if sel.sum() >= 3:
                 ax.plot(xv[sel], data[sel], 'o', ms=3, color='k', label='data')
                 lo, hi = float(np.min(xv[sel])), float(np.max(xv[sel]))
@@ -207,12 +208,13 @@ def plot_fit_vs_data(path: Path, samples: Samples, result: FitResult) -> Path:
                               np.asarray(fz))[1 if ch == 'fy' else 2]
                 ax.plot(xs, f, color='tab:red', lw=1.8, label=f'brush fit at {fz:.0f} N')
                 ax.set_xlabel(xl)
+                ax.set_ylabel(f'{ch} [{unit}]')
             else:
-                ax.plot(data[mask], fitted[ch][mask], '.', ms=3)
+                ax.plot(data[mask], fitted[ch][mask], '.', ms=3, label='samples')
                 lim = float(np.max(np.abs(data[mask])))
-                ax.plot([-lim, lim], [-lim, lim], 'k:', lw=1)
-                ax.set_xlabel(f'measured {ch}')
-            ax.set_ylabel(f'{ch} [{"N·m" if ch == "mz" else "N"}]')
+                ax.plot([-lim, lim], [-lim, lim], 'k:', lw=1, label='fitted = measured')
+                ax.set_xlabel(f'measured {ch} [{unit}]')
+                ax.set_ylabel(f'fitted {ch} [{unit}]')
             try:
                 err = result.error(ch, label)
                 ax.set_title(f'{ch}, {label}: RMS {err.rms_pct:.1f} %, max {err.max_pct:.1f} %',
@@ -236,5 +238,3 @@ def model_plots(out_dir: Path, models: Mapping[str, ForceModel], loads: Sequence
             plot_carpets(out_dir / f'{prefix}carpets.png', carpets),
             plot_ellipse(out_dir / f'{prefix}friction_ellipse.png', ellipses)]
 
-
-_ = SCHEMA_BY_NAME
