@@ -304,3 +304,20 @@ def test_bad_rows_are_counted_and_skipped(tmp_path: Path,
     assert '1 row(s) skipped: column fy: not finite' in printed
     assert '1 row(s) skipped: slip outside' in printed
     assert abs(load_brush_params(out).cpx / TRUTH.cpx - 1.0) < 1e-6
+
+
+def test_cli_names_the_unidentifiable(tmp_path: Path, capsys: pytest.CaptureFixture[str]
+                                      ) -> None:
+    tir = REPO / 'config' / 'tyres' / 'pacejka2012_205_60R15.tir'
+    out = tmp_path / 'p.yaml'
+    assert main(['fit', '--tir', str(tir), '--out', str(out), '--starts', '1', '--free',
+                 'cpx,cpy0,mu_x0,mu_y0,cpy_reference_load,carcass_stiffness_y']) == 0
+    printed = capsys.readouterr().out
+    table = printed.split('not identifiable from these data:', 1)[1]
+    assert 'carcass_stiffness_y: no effect on the fitted forces' in table
+    assert 'cpy_reference_load: only a combination with cpy0 is determined' in table
+    params = load_brush_params(out)
+    tyre = load_tir(tir)
+    # not free, so fixed at the file's values / the start
+    assert params.mu_reference_load == tyre['FNOMIN']
+    assert params.mu_speed_decay == BrushParams().mu_speed_decay
