@@ -300,3 +300,94 @@ def test_damaged_files_read_alike(tmp_path, monkeypatch) -> None:
             path.write_bytes(bytes(b))
             fast, slow, _ = _collect_both(path, monkeypatch)
             _same_events(fast, slow)
+
+
+# --- outputs: bulk bytes = the node's encoders ---------------------------------------------
+
+_NAMES = st.text(st.characters(codec='ascii', exclude_characters='\x00'), max_size=9)
+_FLOATS = st.floats(allow_nan=True, allow_infinity=True, width=64)
+
+
+@settings(max_examples=200, deadline=None)
+@given(name=_NAMES, hw=_NAMES, frame=_NAMES, model=_NAMES,
+       keys=st.lists(st.sampled_from(['fx', 'a', 'contact_half_length', 'xt', 'regime',
+                                      'count', 'mu']), min_size=0, max_size=6, unique=True),
+       rows=st.lists(st.tuples(_FLOATS, st.integers(0, 4), st.integers(-9, 10 ** 6),
+                               st.integers(-2 ** 40, 2 ** 40)), min_size=0, max_size=12),
+       data=st.data())
+def test_patch_batch_encoder_equals_the_node_encoder(name, hw, frame, model, keys, rows,
+                                                     data) -> None:
+    from tyre_ros.node.messages import PatchEncoder
+    from tyre_ros.replay.fast_output import PatchBatchEncoder
+    n = len(rows)
+    columns = {}
+    for key in keys:
+        if key == 'regime':
+            columns[key] = np.asarray([r[1] for r in rows], dtype=np.int8)
+        elif key == 'count':
+            columns[key] = np.asarray([r[2] for r in rows], dtype=np.int64)
+        else:
+            columns[key] = np.asarray([r[0] * (1 + len(key)) for r in rows])
+    stamps = np.asarray([1_700_000_000_000_000_000 + r[3] for r in rows], dtype=np.int64)
+    index = np.asarray(data.draw(st.lists(st.integers(0, max(n - 1, 0)), max_size=n))
+                       if n else [], dtype=np.intp)
+    batch = PatchBatchEncoder(name, hw, frame).encode(stamps[index] if n else stamps[:0],
+                                                      columns, index, model)
+    node = PatchEncoder(name, hw, frame)
+    assert batch == [node.encode(int(stamps[i]), columns, int(i), model) for i in index]
+
+
+def test_patch_batch_encoder_non_ascii_falls_back_to_the_same_bytes() -> None:
+    from tyre_ros.node.messages import PatchEncoder
+    from tyre_ros.replay.fast_output import PatchBatchEncoder
+    cols = {'fx': np.asarray([1.5, -0.0, np.nan]), 'regime': np.asarray([0, 1, 2])}
+    t = np.asarray([5, 1_000_000_007, 3], dtype=np.int64)
+    got = PatchBatchEncoder('nœud: fl', 'fl', 'räd').encode(t, cols, [0, 1, 2], 'brush')
+    node = PatchEncoder('nœud: fl', 'fl', 'räd')
+    assert got == [node.encode(int(t[i]), cols, i, 'brush') for i in range(3)]
+
+
+def _bag_messages(path):
+    from tyre_ros.bag import open_bag
+    with open_bag(path) as bag:
+        return [(m.topic, m.log_time_ns, bytes(m.data)) for m in bag.messages()]
+
+
+@pytest.mark.parametrize('decimation', [1, 3])
+def test_bulk_write_bag_equals_write_bag(tmp_path, decimation) -> None:
+    """The same messages in the same order; read back by rosbags and mcap-ros2-support."""
+    from tyre_ros.bag import open_bag
+    from tyre_ros.replay import fast_output, output
+    from tyre_ros.replay.engine import run_replay
+    from tyre_ros.replay.inputs import resolve
+    _messy_bag(tmp_path / 'rec', 4, True)
+    with open_bag(tmp_path / 'rec') as bag:
+        replay = run_replay(bag, resolve(bag), overrides={'patch_decimation': decimation})
+    output.write_bag(replay, tmp_path / 'a')
+    counts = fast_output.write_bag(replay, tmp_path / 'b')
+    a, b = _bag_messages(tmp_path / 'a'), _bag_messages(tmp_path / 'b')
+    assert a == b and len(a) == sum(counts.values())
+    assert sum(1 for m in a if m[0].endswith('/patch')) > 0
+    from mcap_ros2.reader import read_ros2_messages
+    mcap = next((tmp_path / 'b').glob('*.mcap'))
+    decoded = list(read_ros2_messages(str(mcap)))
+    assert len(decoded) == len(b)
+    by_topic = {}
+    for m in decoded:
+        by_topic.setdefault(m.channel.topic, []).append(m)
+    first = [m for m in b if m[0].endswith('fl/wrench')][0]
+    w = by_topic[first[0]][0].ros_msg
+    assert w.header.stamp.sec * 10 ** 9 + w.header.stamp.nanosec == first[1]
+    from rosbags.rosbag2 import Reader
+    with Reader(tmp_path / 'b') as reader:
+        assert sum(1 for _ in reader.messages()) == len(b)
+    # every N-th / none
+    fast_output.write_bag(replay, tmp_path / 'c', patches=0)
+    c = _bag_messages(tmp_path / 'c')
+    assert c == [m for m in a if not m[0].endswith('/patch')]
+    fast_output.write_bag(replay, tmp_path / 'd', patches=2)
+    d = _bag_messages(tmp_path / 'd')
+    assert [m for m in d if not m[0].endswith('/patch')] == c
+    for wheel in replay.wheels:
+        n_ok = sum(1 for m in c if m[0] == f'/veh/{wheel}/wrench')
+        assert sum(1 for m in d if m[0] == f'/veh/{wheel}/patch') == n_ok // 2
