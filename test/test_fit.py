@@ -321,3 +321,28 @@ def test_cli_names_the_unidentifiable(tmp_path: Path, capsys: pytest.CaptureFixt
     # not free, so fixed at the file's values / the start
     assert params.mu_reference_load == tyre['FNOMIN']
     assert params.mu_speed_decay == BrushParams().mu_speed_decay
+
+
+def test_zero_weight_rows_do_not_count() -> None:
+    s = synthetic(TRUTH)
+    fy = s.fy.copy()
+    fy[::7] *= 1.5  # wrong rows, weighted out
+    weight = np.ones(len(s))
+    weight[::7] = 0.0
+    result = fit_brush(dataclasses.replace(s, fy=fy, weight=weight), start=AWAY, starts=1)
+    for name in result.free:
+        assert abs(getattr(result.params, name) / getattr(TRUTH, name) - 1.0) < 1e-6, name
+
+
+def test_api_errors_name_the_problem() -> None:
+    s = synthetic(TRUTH)
+    with pytest.raises(ValueError, match="loss 'huber' is not one of linear, soft_l1"):
+        fit_brush(s, loss='huber')
+    with pytest.raises(ValueError, match='starts must be at least 1'):
+        fit_brush(s, starts=0)
+    with pytest.raises(ValueError, match="did you mean 'mu_y0'"):
+        fit_brush(s, free=('mu_y',))
+    with pytest.raises(ValueError, match='nothing to fit'):
+        fit_brush(s, fixed={'cpx': 5e6}, free=())
+    with pytest.raises(ValueError, match='cpx: both fixed and free'):
+        fit_brush(s, fixed={'cpx': 5e6}, free=('cpx',))
