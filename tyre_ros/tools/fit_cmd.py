@@ -131,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
         raise TyreRosError(f'--out {args.out}: cannot write: {exc.strerror}') from None
     print(f'tyre-ros fit: {source}: {len(samples)} samples, {len(result.free)} free '
           f'parameters, {result.starts} start(s) (best: start {result.best_start}), '
-          f'{result.nfev} evaluations, {result.seconds:.2f} s')
+          f'{result.nfev} residual evaluations (+ Jacobians), {result.seconds:.2f} s')
     for note in samples.notes:
         print(f'  {note}')
     if samples.camber is not None and bool(np.any(samples.camber != 0.0)):
