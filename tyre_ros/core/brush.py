@@ -385,12 +385,11 @@ def _vector(p: BrushParams, vx: FloatArray, s: FloatArray, alpha: FloatArray, fz
         regime += np.int8(Regime.PARTIAL_SLIDING)
         xi *= a
         status[:] = Status.OK
-        # the input domain; comparisons are False for NaN, so NaN and +-inf fail them too
-        inside = np.abs(vx) <= VX_MAX
-        inside &= s >= SLIP_LOCKED
-        inside &= s <= SLIP_MAX
-        inside &= np.abs(alpha) < ALPHA_LIMIT
-        inside &= fz <= FZ_MAX
+        # the input domain on each input's extremes (min and max propagate NaN, and NaN
+        # fails every comparison, so NaN and +-inf fail it too)
+        inside = (-VX_MAX <= vx.min() and vx.max() <= VX_MAX and SLIP_LOCKED <= s.min()
+                  and s.max() <= SLIP_MAX and -ALPHA_LIMIT < alpha.min()
+                  and alpha.max() < ALPHA_LIMIT and -np.inf < fz.min() and fz.max() <= FZ_MAX)
         model_bad = ((dz >= p.unloaded_radius) | (cpy <= 0.0) | (mu_adh <= 0.0)
                      | (mu_sl <= 0.0))
         # wheels off the ground: zero forces whatever the load-dependent terms say
@@ -400,14 +399,13 @@ def _vector(p: BrushParams, vx: FloatArray, s: FloatArray, alpha: FloatArray, fz
                          'adhesion_fraction', 'friction_used'):
                 out[name][air] = 0.0
             regime[air] = Regime.AIRBORNE
-            inside &= fz > -np.inf
             model_bad &= loaded
         # invalid samples; then the last guard, on friction_used = |F|/Fz (fx, fy) and mz:
         # every intermediate of the force chain feeds one of them, and a dot product reads
         # them once, without a temporary (a NaN or inf anywhere makes it non-finite). The
         # other outputs are finite by construction inside the domain (bounded inputs and
         # parameters, xi clamped by fmin, arctan2); _mark_invalid checks every output.
-        if not (inside.all() and not model_bad.any()
+        if not (inside and not model_bad.any()
                 and math.isfinite(float(np.dot(used, mz)))):
             _mark_invalid(p, vx, s, alpha, fz, loaded, dz, cpy, mu_adh, mu_sl, out, block,
                           regime, status)

@@ -809,16 +809,15 @@ def _chunk_np(core: Core, lim: dict[str, float], guard: _Guard, arrays: list[Num
     n = out.shape[1]
     vx, slip, alpha, fz, camber, press = arrays
     check_p = lim['NOMPRES'] > 0.0
-    # -- invalid inputs (cheap test first: a NaN or inf anywhere makes the sum non-finite;
-    # inside the domain the sum cannot overflow)
-    with np.errstate(invalid='ignore', over='ignore'):
-        total = vx + slip + alpha + fz + camber + press
-        anybad = (not bool(np.isfinite(total).all()) or bool(np.any(slip < SLIP_LOCKED))
-                  or bool(np.any(np.abs(alpha) >= ALPHA_LIMIT))
-                  or (check_p and bool(np.any(press <= 0.0)))
-                  or bool(np.any(np.abs(vx) > VX_MAX)) or bool(np.any(slip > SLIP_MAX))
-                  or bool(np.any(fz > FZ_MAX)) or bool(np.any(np.abs(camber) >= CAMBER_LIMIT))
-                  or (check_p and bool(np.any(press > PRESSURE_MAX))))
+    # -- invalid inputs. Cheap test first: the input domain on each input's extremes (min
+    # and max propagate NaN, and NaN fails every comparison, so NaN and inf fail it too)
+    (vlo, vhi), (slo, shi), (alo, ahi), (flo, fhi), (clo, chi), (plo, phi) = (
+        _extremes(a) for a in arrays)
+    p_lo, p_hi = (0.0, PRESSURE_MAX) if check_p else (-math.inf, sys.float_info.max)
+    anybad = not (-VX_MAX <= vlo and vhi <= VX_MAX and SLIP_LOCKED <= slo and shi <= SLIP_MAX
+                  and -ALPHA_LIMIT < alo and ahi < ALPHA_LIMIT and -math.inf < flo
+                  and fhi <= FZ_MAX and -CAMBER_LIMIT < clo and chi < CAMBER_LIMIT
+                  and p_lo < plo and phi <= p_hi)
     bad: Num = False
     if anybad:
         full = [np.broadcast_to(np.asarray(a, dtype=np.float64), (n,)) for a in arrays]
@@ -916,6 +915,14 @@ def _chunk_np(core: Core, lim: dict[str, float], guard: _Guard, arrays: list[Num
         if broken.any():
             out[:, broken] = np.nan
             status[broken] = Status.NON_FINITE_RESULT
+
+
+def _extremes(a: Num) -> tuple[float, float]:
+    """(min, max) of an input chunk (NaN if it holds a NaN), or (a, a) for a float."""
+    if type(a) is float:
+        return a, a
+    with np.errstate(invalid='ignore'):
+        return float(a.min()), float(a.max())
 
 
 def _core_np(core: Core, n: int, args: tuple[Num, ...]) -> tuple[Num, ...]:
