@@ -71,7 +71,7 @@ class Rig:
         topic, raw, _ = self.out[-1]
         assert topic == '/diagnostics'
         (status,) = [s for s in deserialize_message(raw, DiagnosticArray).status
-                     if s.hardware_id == wheel]
+                     if s.hardware_id == f'/tyre_node/{wheel}']
         return {kv.key: kv.value for kv in status.values}
 
     def steady(self, values: dict[str, float]) -> Any:

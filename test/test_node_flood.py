@@ -90,7 +90,7 @@ def test_diagnostics_keep_their_rate_and_true_rates_under_a_flood(tmp_path: Path
     sent_rate = sent / ((t_end - t_start) / 1e9)
 
     reports = [(stamp_ns(arr), s) for arr in t.diagnostics for s in arr.status
-               if s.name == 'tyre_node: fl']
+               if s.name == f'{NS}/tyre_node: fl']
     stamps = [ts for ts, _ in reports]
     assert stamps == sorted(stamps)
     # 1 Hz kept: no gap over 2.5 s from just before the flood to after it

@@ -196,8 +196,12 @@ class Tester:
             self.pubs[(wheel, name)].publish(Float64(data=float(value)))
 
     def wheel_diagnostics(self, node_name: str, wheel: str) -> list[Any]:
+        """Statuses ``<fully qualified node name>: <wheel>``; a ``node_name`` without a
+        leading ``/`` matches that node in any namespace."""
+        wanted = f'{node_name}: {wheel}'
         return [s for arr in self.diagnostics for s in arr.status
-                if s.name == f'{node_name}: {wheel}']
+                if s.name == wanted or (not node_name.startswith('/')
+                                        and s.name.endswith('/' + wanted))]
 
     def latest_level(self, wheel: str, node_name: str = 'tyre_node') -> int | None:
         statuses = self.wheel_diagnostics(node_name, wheel)

@@ -129,7 +129,7 @@ def test_diagnostics_levels_fresh_stale_invalid(rig: tuple[NodeProcess, Tester])
     assert int(values['invalid inputs']) > 0
     assert values['last invalid reason'] == 'input is NaN'
     assert int(values['invalid: nan_input']) > 0
-    assert fr.hardware_id == 'fr'
+    assert fr.name == f'{NS}/tyre_node: fr' and fr.hardware_id == f'{NS}/tyre_node/fr'
     assert values['model'] == 'brush'
     fl = kv(t.wheel_diagnostics('tyre_node', 'fl')[-1])
     assert float(fl['rate speed [Hz]']) > 0.0

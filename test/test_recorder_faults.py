@@ -251,9 +251,9 @@ NODE_NS = '/test_rec_faults'
 
 
 def recording_status(tester: Tester) -> DiagnosticStatus | None:
-    """The latest ``tyre_node: recording`` status received on /diagnostics."""
+    """The latest ``<ns>/tyre_node: recording`` status received on /diagnostics."""
     found = [s for arr in tester.diagnostics for s in arr.status
-             if s.name == 'tyre_node: recording']
+             if s.name == f'{NODE_NS}/tyre_node: recording']
     return found[-1] if found else None
 
 

@@ -332,7 +332,7 @@ def test_node_bad_vehicle_inputs(node: TyreNode) -> None:
     got = cap.tick(2 * S, vx=math.nan)
     assert got == {}
     diag = cap.diagnostics()
-    assert 'twist not finite' in diag['tyre_node: vehicle inputs'].message
+    assert 'twist not finite' in diag['/tyre_node: vehicle inputs'].message
     assert all(node._counters[w].invalid.get(Status.NAN_INPUT) == 1 for w in WHEELS)
     # a JointState without the vehicle's joints: nothing computed, nothing broken
     got = cap.tick(3 * S, names=['other_joint'])
@@ -350,10 +350,10 @@ def test_node_bad_vehicle_inputs(node: TyreNode) -> None:
         assert set(got) == {'/fl/wrench', '/fr/wrench', '/rr/wrench', '/fl/patch',
                             '/fr/patch', '/rr/patch'}
         diag = cap2.diagnostics()
-        assert diag['tyre_node: rl'].level == DiagnosticStatus.ERROR
-        assert 'rear_left_wheel_joint' in diag['tyre_node: rl'].message
-        assert 'rear_left_wheel_joint' in diag['tyre_node: vehicle inputs'].message
-        assert diag['tyre_node: fl'].level == DiagnosticStatus.OK
+        assert diag['/tyre_node: rl'].level == DiagnosticStatus.ERROR
+        assert 'rear_left_wheel_joint' in diag['/tyre_node: rl'].message
+        assert 'rear_left_wheel_joint' in diag['/tyre_node: vehicle inputs'].message
+        assert diag['/tyre_node: fl'].level == DiagnosticStatus.OK
     finally:
         other.close()
         other.destroy_node()
@@ -361,15 +361,15 @@ def test_node_bad_vehicle_inputs(node: TyreNode) -> None:
     # name and velocity lists of different lengths: velocities ignored, reported
     got = cap.tick(5 * S, velocity=[1.0, 2.0])
     assert 'velocity has 2 entries for 6 names' in \
-        cap.diagnostics()['tyre_node: vehicle inputs'].message
+        cap.diagnostics()['/tyre_node: vehicle inputs'].message
     # steer beyond 90 deg on one wheel: that wheel invalid, the others unaffected
     got = cap.tick(6 * S, steer=(1.7, 0.04))
     assert '/fl/wrench' not in got and '/vehicle_wrench' not in got
     assert {'/fr/wrench', '/rl/wrench', '/rr/wrench'} <= set(got)
     diag = cap.diagnostics()
-    assert diag['tyre_node: fl'].level == DiagnosticStatus.ERROR
-    assert 'front_left_steer_joint' in diag['tyre_node: fl'].message
-    assert diag['tyre_node: rr'].level in (DiagnosticStatus.OK, DiagnosticStatus.WARN)
+    assert diag['/tyre_node: fl'].level == DiagnosticStatus.ERROR
+    assert 'front_left_steer_joint' in diag['/tyre_node: fl'].message
+    assert diag['/tyre_node: rr'].level in (DiagnosticStatus.OK, DiagnosticStatus.WARN)
     # a truncated odometry: ignored with a warning, the node goes on
     got = cap.tick(7 * S, raw_odom=odom(7 * S, 10.0)[:50])
     assert cap.front.decode_errors['odom'] == 1

@@ -179,7 +179,7 @@ def bad_inputs(t: VehicleTester, last: list[tuple[str, bytes]]) -> None:
     def named() -> bool:
         for arr in t.diagnostics:
             for st in arr.status:
-                if st.name == 'tyre_node: fl' and 'front_left_steer_joint' in st.message:
+                if st.name == f'{NS}/tyre_node: fl' and 'front_left_steer_joint' in st.message:
                     return True
         return False
     assert t.spin_until(named, 10.0), 'no diagnostic naming the steer joint'

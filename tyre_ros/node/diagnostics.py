@@ -9,6 +9,11 @@ Levels, per wheel and diagnostics period:
 
 Rates are counts over the real time since the previous report (``ReportClock``), not over
 the nominal period: a report that comes late does not inflate them.
+
+Status names and hardware ids carry the node's fully qualified name, as diagnostic_updater
+does, so that nodes in ``/car1`` and ``/car2`` never collide on ``/diagnostics``:
+``/car1/tyre_node: fl`` with hardware_id ``/car1/tyre_node/fl`` (``status_name``,
+``hardware_id``).
 """
 
 from __future__ import annotations
@@ -27,6 +32,16 @@ OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
 ERROR = DiagnosticStatus.ERROR
 STALE = DiagnosticStatus.STALE
+
+
+def status_name(node_fqn: str, subject: str) -> str:
+    """``<fully qualified node name>: <subject>``, e.g. ``/car1/tyre_node: fl``."""
+    return f'{node_fqn}: {subject}'
+
+
+def hardware_id(node_fqn: str, subject: str) -> str:
+    """A hardware id unique across nodes: ``/car1/tyre_node/fl`` (spaces become ``_``)."""
+    return f'{node_fqn.rstrip("/")}/{subject.replace(" ", "_")}'
 
 
 class ReportClock:

@@ -47,7 +47,14 @@ from tyre_ros.core.errors import TyreModelError
 from tyre_ros.core.models import ModelResult, TyreModel
 from tyre_ros.core.sync import ALL_INPUTS, InputSync, Sample
 from tyre_ros.node import ros_params
-from tyre_ros.node.diagnostics import ReportClock, ReportGuard, WheelCounters, wheel_status
+from tyre_ros.node.diagnostics import (
+    ReportClock,
+    ReportGuard,
+    WheelCounters,
+    hardware_id,
+    status_name,
+    wheel_status,
+)
 from tyre_ros.node.messages import PatchEncoder, WrenchStampedEncoder, float64_value
 from tyre_ros.node.input_options import apply_timeouts, input_qos
 
@@ -339,17 +346,20 @@ class TyreNode(Node):
             return
         t_ns = self._now_ns()
         model = self._model_text()
+        fqn = self.get_fully_qualified_name()
         statuses = []
         if self._vehicle is not None:
             statuses = self._vehicle.statuses(t_ns, self._counters, model, period_s)
         for wheel in self._wheels if self._vehicle is None else ():
             w = self._sync.wheels[wheel]
             statuses.append(wheel_status(
-                f'{self.get_name()}: {wheel}', wheel, self._counters[wheel],
+                status_name(fqn, wheel), hardware_id(fqn, wheel), self._counters[wheel],
                 self._sync.freshness(wheel, t_ns), w.received, period_s, model,
                 w.withheld_stale, extra=self._dynamics.summary(wheel)))
         if self._recorder is not None:
-            statuses.append(self._recorder.status(f'{self.get_name()}: recording'))
+            recording = self._recorder.status(status_name(fqn, 'recording'))
+            recording.hardware_id = hardware_id(fqn, 'recording')  # the path is a value
+            statuses.append(recording)
         msg = self._diag_msg
         msg.header.stamp.sec = t_ns // 1_000_000_000
         msg.header.stamp.nanosec = t_ns % 1_000_000_000

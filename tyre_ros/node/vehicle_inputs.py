@@ -54,7 +54,15 @@ from tyre_ros.core.vehicle_sync import (
     VehicleSync,
     effective_timeout,
 )
-from tyre_ros.node.diagnostics import ERROR, OK, STALE, WARN, WheelCounters
+from tyre_ros.node.diagnostics import (
+    ERROR,
+    OK,
+    STALE,
+    WARN,
+    WheelCounters,
+    hardware_id,
+    status_name,
+)
 from tyre_ros.node.input_options import input_qos
 from tyre_ros.node.messages import WrenchStampedEncoder, float64_value
 
@@ -392,7 +400,7 @@ class VehicleFrontEnd:
         stale = sync.stale(t_ns)
         missing = sync.missing_joints()
         never = [n for n in ('odom', 'joint_states') if not sync.received[n]]
-        name = self.node.get_name()
+        fqn = self.node.get_fully_qualified_name()  # unique across namespaces
         out = []
         for i, wheel in enumerate(self.wheels):
             joints = [j for j in (self.vehicle.wheel_joints[i], self.vehicle.steer_joints[i])
@@ -427,8 +435,9 @@ class VehicleFrontEnd:
                       KeyValue(key='wrenches published', value=str(c.published)),
                       KeyValue(key='invalid inputs', value=str(c.invalid_total)),
                       KeyValue(key='last invalid reason', value=c.last_reason)]
-            out.append(DiagnosticStatus(level=level, name=f'{name}: {wheel}', message=message,
-                                        hardware_id=wheel, values=values))
+            out.append(DiagnosticStatus(level=level, name=status_name(fqn, wheel),
+                                        message=message, hardware_id=hardware_id(fqn, wheel),
+                                        values=values))
         level = OK
         parts = []
         if never:
@@ -457,7 +466,9 @@ class VehicleFrontEnd:
         values += [KeyValue(key=f'undecodable {n}', value=str(c))
                    for n, c in self.decode_errors.items() if c]
         values += [KeyValue(key=f'problem {k}', value=v) for k, v in problems_now.items()]
-        out.append(DiagnosticStatus(level=level, name=f'{name}: vehicle inputs',
+        values.append(KeyValue(key='base frame', value=str(self.vehicle.base_frame)))
+        out.append(DiagnosticStatus(level=level, name=status_name(fqn, 'vehicle inputs'),
                                     message='; '.join(parts) or 'ok',
-                                    hardware_id=str(self.vehicle.base_frame), values=values))
+                                    hardware_id=hardware_id(fqn, 'vehicle inputs'),
+                                    values=values))
         return out
