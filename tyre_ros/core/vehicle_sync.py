@@ -36,6 +36,11 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Final, NamedTuple
 
+import numpy as np
+
+from .sync import Sample
+from .vehicle import Vehicle, wheel_states
+
 #: ``publish_on`` values (the same as ``InputSync``'s).
 POLICIES: Final[tuple[str, ...]] = ('all_inputs', 'any_input', 'timer')
 #: The whole-vehicle inputs.
@@ -44,6 +49,12 @@ VEHICLE_INPUTS: Final[tuple[str, ...]] = ('odom', 'joint_states', 'imu')
 TIMED_INPUTS: Final[tuple[str, ...]] = VEHICLE_INPUTS + ('camber',)
 #: Largest steer angle magnitude accepted (exclusive), rad.
 STEER_LIMIT: Final[float] = 0.5 * math.pi
+
+#: the patch keys of the derived wheel state (node and replay put them in front of the
+#: model's patch columns)
+STATE_KEYS: Final[tuple[str, ...]] = ('wheel_state.vx', 'wheel_state.slip',
+                                      'wheel_state.alpha', 'wheel_state.fz',
+                                      'wheel_state.steer', 'wheel_state.wheel_speed')
 
 _NEVER: Final[int] = -1
 _NAN: Final[float] = float('nan')
@@ -332,3 +343,36 @@ class VehicleSync:
         ax, ay = self._imu
         return VehicleInput(stamp_ns, t_ns, vx, vy, yaw_rate, tuple(speeds), tuple(steers),
                             ax, ay, tuple(active), tuple(cambers))
+
+
+def derive_samples(vehicle: Vehicle, trigger: VehicleInput
+                   ) -> tuple[list[Sample], dict[str, list[float]], list[tuple[int, int]]]:
+    """One computation: ``wheel_states`` for ``trigger``, then (the ``Sample`` of every
+    active wheel the kinematics accept, stamped with the trigger stamp; their derived-state
+    columns ``STATE_KEYS``; ``[(wheel index, status code)]`` of the active wheels the
+    kinematics reject). The node and the replay both call this."""
+    states = wheel_states(vehicle, vx=trigger.vx, vy=trigger.vy, yaw_rate=trigger.yaw_rate,
+                          wheel_speed=np.asarray(trigger.wheel_speed, dtype=np.float64),
+                          steer=np.asarray(trigger.steer, dtype=np.float64),
+                          ax=trigger.ax, ay=trigger.ay)
+    vx: list[float] = states.vx.tolist()
+    slip: list[float] = states.slip.tolist()
+    alpha: list[float] = states.alpha.tolist()
+    fz: list[float] = states.fz.tolist()
+    status: list[int] = states.status.tolist()
+    samples = []
+    columns: dict[str, list[float]] = {k: [] for k in STATE_KEYS}
+    rejected = []
+    for i, wheel in enumerate(vehicle.wheels):
+        if not trigger.active[i]:
+            continue
+        if status[i]:
+            rejected.append((i, int(status[i])))
+            continue
+        samples.append(Sample(wheel, trigger.stamp_ns, float(vx[i]), float(slip[i]),
+                              float(alpha[i]), float(fz[i]),
+                              trigger.camber[i] if trigger.camber else 0.0))
+        for key, value in zip(STATE_KEYS, (vx[i], slip[i], alpha[i], fz[i], trigger.steer[i],
+                                           trigger.wheel_speed[i]), strict=True):
+            columns[key].append(float(value))
+    return samples, columns, rejected

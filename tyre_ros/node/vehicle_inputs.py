@@ -27,7 +27,6 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any, Final
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
@@ -45,13 +44,13 @@ from tyre_ros.bag.vehicle_msgs import (
     decode_odometry,
 )
 from tyre_ros.core.conventions import status_text, wrench_fz
-from tyre_ros.core.sync import Sample
 from tyre_ros.core.vehicle_frames import Wrench, contact_poses, vehicle_wrench
 from tyre_ros.core.vehicle_sync import (
     TIMED_INPUTS,
     VEHICLE_INPUTS,
     VehicleInput,
     VehicleSync,
+    derive_samples,
     effective_timeout,
 )
 from tyre_ros.node.diagnostics import (
@@ -70,10 +69,6 @@ if TYPE_CHECKING:
     from tyre_ros.node.tyre_node import TyreNode
 
 VEHICLE_PREFIX: Final[str] = 'vehicle.'
-#: the patch keys of the derived wheel state, in front of the model's patch columns
-STATE_KEYS: Final[tuple[str, ...]] = ('wheel_state.vx', 'wheel_state.slip',
-                                      'wheel_state.alpha', 'wheel_state.fz',
-                                      'wheel_state.steer', 'wheel_state.wheel_speed')
 FLOAT64: Final[str] = 'std_msgs/msg/Float64'
 INPUT_TYPES: Final[dict[str, tuple[Any, str]]] = {
     'odom': (Odometry, ODOMETRY), 'joint_states': (JointState, JOINT_STATE), 'imu': (Imu, IMU)}
@@ -129,36 +124,6 @@ def make_sync(vehicle: Any, values: Mapping[str, Any]) -> VehicleSync:
 
 
 # --- one computation, shared with the replay ----------------------------------------------------
-
-def derive_samples(vehicle: Any, trigger: VehicleInput
-                   ) -> tuple[list[Sample], dict[str, list[float]], list[tuple[int, int]]]:
-    """(samples of the active wheels, their patch state columns, [(wheel index, core status
-    code)] of active wheels the kinematics rejected). Shared by node and replay."""
-    from tyre_ros.core.vehicle import wheel_states
-    states = wheel_states(vehicle, vx=trigger.vx, vy=trigger.vy, yaw_rate=trigger.yaw_rate,
-                          wheel_speed=np.asarray(trigger.wheel_speed, dtype=np.float64),
-                          steer=np.asarray(trigger.steer, dtype=np.float64),
-                          ax=trigger.ax, ay=trigger.ay)
-    vx, slip = np.asarray(states.vx).tolist(), np.asarray(states.slip).tolist()
-    alpha, fz = np.asarray(states.alpha).tolist(), np.asarray(states.fz).tolist()
-    status = np.asarray(states.status).tolist()
-    samples = []
-    columns: dict[str, list[float]] = {k: [] for k in STATE_KEYS}
-    rejected = []
-    for i, wheel in enumerate(vehicle.wheels):
-        if not trigger.active[i]:
-            continue
-        if status[i]:
-            rejected.append((i, int(status[i])))
-            continue
-        samples.append(Sample(wheel, trigger.stamp_ns, float(vx[i]), float(slip[i]),
-                              float(alpha[i]), float(fz[i]),
-                              trigger.camber[i] if trigger.camber else 0.0))
-        for key, value in zip(STATE_KEYS, (vx[i], slip[i], alpha[i], fz[i], trigger.steer[i],
-                                           trigger.wheel_speed[i]), strict=True):
-            columns[key].append(float(value))
-    return samples, columns, rejected
-
 
 def total_wrench(vehicle: Any, steer: Sequence[float],
                  wrenches: Mapping[str, Wrench]) -> Wrench | None:

@@ -4,7 +4,7 @@
 found by type), decodes the recorded bytes with the node's decoders
 (``tyre_ros.bag.vehicle_msgs``), feeds them in bag order with their log times as receive
 times to the node's aligner (``VehicleSync``), derives the wheel states with the node's
-function (``vehicle_inputs.derive_samples``) and evaluates them as the wheel-topic replay
+function (``core.vehicle_sync.derive_samples``) and evaluates them as the wheel-topic replay
 does (``engine._evaluate``; relaxation segments call by call). Recorded parameter changes
 and ``~/reset_dynamics`` calls apply where they happened. The result is a ``Replay`` (so
 ``write_bag``, ``write_csv`` and ``compare_with_recorded`` work unchanged) with the
@@ -38,16 +38,16 @@ from tyre_ros.core.vehicle_frames import Wrench, vehicle_wrench
 from tyre_ros.core.vehicle_sync import (
     TIMED_INPUTS,
     VEHICLE_INPUTS,
+    STATE_KEYS,
     VehicleInput,
     VehicleSync,
+    derive_samples,
     effective_timeout,
 )
 from tyre_ros.replay import engine
 from tyre_ros.replay.inputs import Layout
 
 VEHICLE_PREFIX = 'vehicle.'
-STATE_KEYS = ('wheel_state.vx', 'wheel_state.slip', 'wheel_state.alpha', 'wheel_state.fz',
-              'wheel_state.steer', 'wheel_state.wheel_speed')
 _TYPES = {'odom': ODOMETRY, 'joint_states': JOINT_STATE, 'imu': IMU}
 FLOAT64 = 'std_msgs/msg/Float64'
 _SUFFIX = {'odom': 'odom', 'joint_states': 'joint_states', 'imu': 'imu'}
@@ -131,7 +131,6 @@ def run_vehicle_replay(bag: Bag, *, vehicle: Any = None, topics: VehicleTopics |
     """Align and evaluate a vehicle recording (module docstring). ``vehicle``: a
     ``Vehicle`` (``--vehicle FILE``), else the recorded ``vehicle.*`` parameters."""
     from tyre_ros.node.ros_params import ModelBuilder
-    from tyre_ros.node.vehicle_inputs import derive_samples
     topics = topics or find_topics(bag)
     overrides = dict(overrides or {})
     notes: list[str] = [f'vehicle inputs: {topics.odom}, {topics.joint_states}, '
