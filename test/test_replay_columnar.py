@@ -391,3 +391,31 @@ def test_bulk_write_bag_equals_write_bag(tmp_path, decimation) -> None:
     for wheel in replay.wheels:
         n_ok = sum(1 for m in c if m[0] == f'/veh/{wheel}/wrench')
         assert sum(1 for m in d if m[0] == f'/veh/{wheel}/patch') == n_ok // 2
+
+
+# --- the tool: --patches, several bags, --jobs ---------------------------------------------
+
+def test_tool_patches_and_several_bags(tmp_path, capsys) -> None:
+    from tyre_ros.cli import main
+    for name in ('a', 'b'):
+        _messy_bag(tmp_path / 'in' / name, ord(name), False)
+    assert main(['replay', str(tmp_path / 'in' / 'a'), '--out', str(tmp_path / 'one'),
+                 '--patches', 'none']) == 0
+    one = _bag_messages(tmp_path / 'one')
+    assert one and not any(m[0].endswith('/patch') for m in one)
+    assert main(['replay', str(tmp_path / 'in' / 'a'), '--out', str(tmp_path / 'x'),
+                 '--patches', 'every', '0']) == 2
+    assert 'every N' in capsys.readouterr().err
+    for jobs in ('1', '2'):
+        out = tmp_path / f'many{jobs}'
+        assert main(['replay', str(tmp_path / 'in'), '--out', str(out), '--jobs', jobs,
+                     '--patches', 'none']) == 0
+        err = capsys.readouterr().err
+        assert '2 bag(s)' in err and err.count('wheel samples from') == 2
+        assert _bag_messages(out / 'a') == one
+        assert _bag_messages(out / 'b')
+    (tmp_path / 'in' / 'c.mcap').write_bytes(b'\x89MCAP0\r\n' + b'garbage' * 20)
+    assert main(['replay', str(tmp_path / 'in'), '--out', str(tmp_path / 'm3'),
+                 '--jobs', '2']) == 2
+    err = capsys.readouterr().err
+    assert 'failed:' in err and 'c.mcap' in err and 'Traceback' not in err

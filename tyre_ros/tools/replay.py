@@ -13,12 +13,14 @@ from tyre_ros.bag import open_bag
 from tyre_ros.config import brush_mapping, read_yaml
 from tyre_ros.core.conventions import SIGN_CONVENTION_TEXT
 from tyre_ros.core.dynamics_state import DYNAMICS_MODES
+from tyre_ros.core.errors import TyreRosError
 from tyre_ros.core.params import BrushParams, parse_overrides
 from tyre_ros.core.sync import POLICIES
 from tyre_ros.replay.compare import compare_with_recorded
 from tyre_ros.replay.engine import Replay, run_replay
+from tyre_ros.replay.fast_output import parse_patches, write_bag
 from tyre_ros.replay.inputs import resolve
-from tyre_ros.replay.output import write_bag, write_csv
+from tyre_ros.replay.output import write_csv
 from tyre_ros.replay.vehicle import (
     add_vehicle_options,
     compare_vehicle_wrench,
@@ -52,9 +54,16 @@ def register(sub: Any) -> None:
     parser = sub.add_parser('replay', help='replay a bag through the model offline',
                             description=__doc__, epilog=EPILOG + SIGN_CONVENTION_TEXT,
                             formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('bag', help='rosbag2 directory, .mcap or .db3 file')
+    parser.add_argument('bag', nargs='+',
+                        help='rosbag2 directory, .mcap or .db3 file; several, or a directory '
+                             'of bags: one output bag each under --out')
     parser.add_argument('--out', required=True, help='output bag directory (rosbag2 MCAP)')
     parser.add_argument('--csv', metavar='FILE', help='also write a flat CSV table')
+    parser.add_argument('--patches', nargs='+', metavar='all|none|every N',
+                        help='patch messages: all (as the node, default), none, or every '
+                             'N-th valid sample')
+    parser.add_argument('--jobs', type=int, default=1,
+                        help='bags replayed at once (several bags; 0 = one per core)')
     add_model_options(parser)
     parser.set_defaults(model=None)
     parser.add_argument('--map', dest='maps', action='append', default=[],
@@ -108,6 +117,16 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from tyre_ros.replay.many import run_many
+    return run_many(args, run_one)
+
+
+def run_one(args: argparse.Namespace) -> int:
+    """One bag (``args.bag``, a path) to ``args.out``."""
+    try:
+        patches = parse_patches(args.patches)
+    except ValueError as exc:
+        raise TyreRosError(str(exc)) from None
     overrides = overrides_from_args(args)
     check_writable_dir(args.out, '--out')  # now, not after the whole replay
     if args.csv:
@@ -131,7 +150,9 @@ def run(args: argparse.Namespace) -> int:
         skipped = bag.skip_summary()
         report = compare_with_recorded(bag, replay) if args.compare else None
         vehicle_report = compare_vehicle_wrench(bag, replay) if args.compare else None
-    counts = write_bag(replay, args.out)
+    counts = write_bag(replay, args.out, patches=patches)
+    if isinstance(getattr(args, 'summary', None), dict):   # several bags: the totals
+        args.summary.update(samples=replay.samples, messages=sum(counts.values()))
     print(f'tyre-ros replay: {replay.samples} wheel samples from {args.bag} '
           f'({", ".join(layout.wheels)}; publish_on={replay.policy}; '
           f'{len(replay.segments)} parameter segment(s)) -> {args.out}', file=sys.stderr)
