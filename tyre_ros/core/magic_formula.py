@@ -937,5 +937,5 @@ def _core_np(core: Core, n: int, args: tuple[Num, ...]) -> tuple[Num, ...]:
         arrays = [np.full(n, a) if type(a) is float else a for a in args]
         try:
             return core(*arrays)
-        except (ArithmeticError, ValueError, TypeError):  # only constants left: give up
+        except (ArithmeticError, ValueError):  # only the file's constants left: give up
             return (np.full(n, np.nan),) * _N_OUT
