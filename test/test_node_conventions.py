@@ -2,14 +2,19 @@
 
 * ``/diagnostics``: status names and hardware ids carry the fully qualified node name, so
   two vehicles (``/car1``, ``/car2``) never collide.
+* a mistyped parameter (``-p`` or params file) warns at start-up, naming the closest one.
 """
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray
-from test_node_support import WHEELS, NodeProcess, Tester
+from test_node_support import PARAMS, WHEELS, NodeProcess, Tester
+
+from tyre_ros.node.ros_params import unknown_parameters
 
 
 def _names(diagnostics: list[DiagnosticArray]) -> set[tuple[str, str]]:
@@ -37,3 +42,42 @@ def test_two_vehicles_have_distinct_diagnostics(tmp_path: Path) -> None:
                                                         '/car2/tyre_node: '))], seen
     hw = [h for _, h in seen]
     assert len(set(hw)) == len({n for n, _ in seen}), seen
+
+
+def _wait_for(proc: NodeProcess, text: str, timeout: float = 20.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if text in proc.stderr() + proc.stdout():
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def test_mistyped_parameters_warn_with_the_closest_name(tmp_path: Path) -> None:
+    doc = yaml.safe_load(PARAMS.read_text())
+    doc['/**/tyre_node']['ros__parameters']['input_timeuot'] = 0.4  # typo in the file
+    params = tmp_path / 'typo.yaml'
+    params.write_text(yaml.safe_dump(doc))
+    proc = NodeProcess(tmp_path, '/typo', params_file=params,
+                       extra=('-p', 'brush.mu_x00:=0.5', '-p', 'zzzz_qqqq:=1'))
+    try:
+        assert _wait_for(proc, 'serving wheels'), proc.stderr()
+    finally:
+        rc = proc.stop()
+    log = proc.stderr() + proc.stdout()
+    assert rc == 0, log
+    assert ("unknown parameter 'brush.mu_x00' ignored (not a tyre_node parameter; did you "
+            "mean 'brush.mu_x0'?)") in log
+    assert "unknown parameter 'input_timeuot' ignored" in log
+    assert "did you mean 'input_timeout'?" in log
+    assert "unknown parameter 'zzzz_qqqq' ignored (not a tyre_node parameter)" in log
+    # the known parameters of the shipped file raise no warning
+    assert log.count('unknown parameter') == 3, log
+
+
+def test_unknown_parameters_pure() -> None:
+    known = ['brush.mu_x0', 'brush.mu_y0', 'input_timeout']
+    assert unknown_parameters(['brush.mu_x0', 'input_timeout'], known) == []
+    assert unknown_parameters(['brush.mu_y00'], known) == [
+        "unknown parameter 'brush.mu_y00' ignored (not a tyre_node parameter; did you mean "
+        "'brush.mu_y0'?)"]

@@ -13,6 +13,7 @@ plus the change (``ModelBuilder.candidate``); nothing is stored until that succe
 
 from __future__ import annotations
 
+import difflib
 import os
 import re
 import string
@@ -188,6 +189,19 @@ def declare_all(node: Node) -> dict[str, Any]:
         param = node.declare_parameter(setting.name, setting.default, descriptor)
         values[setting.name] = param.value
     return values
+
+
+def unknown_parameters(given: Iterable[str], known: Iterable[str]) -> list[str]:
+    """One warning per name in ``given`` (the ``-p``/params-file overrides) that is not in
+    ``known`` (the node's parameters), naming the closest known parameter (``difflib``)."""
+    known_list = sorted(set(known))
+    warnings = []
+    for name in sorted(set(given) - set(known_list)):
+        close = difflib.get_close_matches(name, known_list, n=1, cutoff=0.6)
+        hint = f'; did you mean {close[0]!r}?' if close else ''
+        warnings.append(f'unknown parameter {name!r} ignored (not a tyre_node parameter'
+                        f'{hint})')
+    return warnings
 
 
 def as_number(name: str, value: Any) -> float:

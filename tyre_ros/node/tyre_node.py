@@ -170,11 +170,21 @@ class TyreNode(Node):
         if values['publish_on'] == 'timer':
             self._tick_timer = self.create_timer(1.0 / float(values['rate_hz']), self._on_tick)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._warn_unknown_parameters()
         self.get_logger().info(
             f'serving wheels {", ".join(self._wheels)} with the {self._model_text()} model, '
             f'publish_on={values["publish_on"]}, inputs {values["qos.reliability"]} '
             f'depth {values["qos.depth"]}')
         self._diag_guard.start()
+
+    def _warn_unknown_parameters(self) -> None:
+        """A warning for every override (``-p``, params file) that names no parameter of
+        this node (the node declares its parameters; rclpy ignores other overrides)."""
+        from tyre_ros.core.vehicle import VEHICLE_SCHEMA
+        from tyre_ros.node.vehicle_inputs import VEHICLE_PREFIX
+        known = {*self._parameters, *(VEHICLE_PREFIX + spec.name for spec in VEHICLE_SCHEMA)}
+        for text in ros_params.unknown_parameters(self._parameter_overrides, known):
+            self.get_logger().warning(text)
 
     def _use_sim_time(self, sim: bool) -> None:
         """The node's time source, read once per input: the node clock under
