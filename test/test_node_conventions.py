@@ -3,15 +3,19 @@
 * ``/diagnostics``: status names and hardware ids carry the fully qualified node name, so
   two vehicles (``/car1``, ``/car2``) never collide.
 * a mistyped parameter (``-p`` or params file) warns at start-up, naming the closest one.
+* ``qos_overrides./<topic>.{subscription,publisher}.<policy>`` changes the QoS the node
+  requests and offers (seen from another node's graph queries).
 """
 
 from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from test_node_support import PARAMS, WHEELS, NodeProcess, Tester
 
 from tyre_ros.node.ros_params import unknown_parameters
@@ -81,3 +85,43 @@ def test_unknown_parameters_pure() -> None:
     assert unknown_parameters(['brush.mu_y00'], known) == [
         "unknown parameter 'brush.mu_y00' ignored (not a tyre_node parameter; did you mean "
         "'brush.mu_y0'?)"]
+
+
+def test_qos_overrides_change_the_offered_and_requested_qos(tmp_path: Path) -> None:
+    ns = '/qos_over'
+    proc = NodeProcess(tmp_path, ns, extra=(
+        '-p', f'qos_overrides.{ns}/fl/speed.subscription.reliability:=reliable',
+        '-p', f'qos_overrides.{ns}/fl/speed.subscription.depth:=7',
+        '-p', f'qos_overrides.{ns}/fl/wrench.publisher.durability:=transient_local',
+        '-p', f'qos_overrides.{ns}/fl/patch.publisher.reliability:=best_effort',
+        '-p', f'qos_overrides.{ns}/fl/sped.subscription.reliability:=reliable'))  # typo
+    t = Tester()
+    try:
+        def info(kind: str, topic: str) -> list[Any]:
+            get = (t.node.get_subscriptions_info_by_topic if kind == 'sub'
+                   else t.node.get_publishers_info_by_topic)
+            return [i for i in get(f'{ns}/{topic}') if i.node_name == 'tyre_node']
+
+        topics = [('sub', 'fl/speed'), ('sub', 'fr/speed'), ('pub', 'fl/wrench'),
+                  ('pub', 'fr/wrench'), ('pub', 'fl/patch')]
+        assert t.spin_until(lambda: all(info(k, n) for k, n in topics), 30.0), proc.stderr()
+        fl_speed, fr_speed = info('sub', 'fl/speed')[0].qos_profile, info(
+            'sub', 'fr/speed')[0].qos_profile
+        assert fl_speed.reliability == ReliabilityPolicy.RELIABLE
+        assert fr_speed.reliability == ReliabilityPolicy.BEST_EFFORT  # qos.reliability
+        fl_wrench, fr_wrench = info('pub', 'fl/wrench')[0].qos_profile, info(
+            'pub', 'fr/wrench')[0].qos_profile
+        assert fl_wrench.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        assert fr_wrench.durability == DurabilityPolicy.VOLATILE
+        assert fl_wrench.reliability == ReliabilityPolicy.RELIABLE
+        assert info('pub', 'fl/patch')[0].qos_profile.reliability == \
+            ReliabilityPolicy.BEST_EFFORT
+    finally:
+        t.close()
+        rc = proc.stop()
+    log = proc.stderr() + proc.stdout()
+    assert rc == 0, log
+    assert log.count('unknown parameter') == 1, log
+    assert (f"unknown parameter 'qos_overrides.{ns}/fl/sped.subscription.reliability' "
+            f"ignored (not a tyre_node parameter; did you mean 'qos_overrides.{ns}/fl/speed."
+            "subscription.reliability'?)") in log

@@ -24,6 +24,7 @@ the wheel states it derives go through ``_compute`` like the topic samples, and 
 
 from __future__ import annotations
 
+import copy
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -37,7 +38,14 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.serialization import serialize_message
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSPolicyKind,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import Trigger
 
@@ -65,6 +73,19 @@ DUPLICATE_CHECK_DELAY: Final[float] = 1.5  #: s
 #: Output QoS: reliable publishers serve reliable and best-effort subscribers alike.
 OUTPUT_QOS: Final[QoSProfile] = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                                            history=HistoryPolicy.KEEP_LAST)
+#: The standard ROS QoS overriding of every input and output (not /diagnostics, /tf and
+#: ~/dynamics_reset): read-only parameters
+#: ``qos_overrides./<topic>.{subscription,publisher}.{history,depth,reliability,durability}``,
+#: e.g. ``-p qos_overrides./car1/fl/speed.subscription.reliability:=reliable``. rclpy writes
+#: the override into the profile it is given: pass each entity its own copy (``own_qos``).
+QOS_OVERRIDES: Final[QoSOverridingOptions] = QoSOverridingOptions([
+    QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH, QoSPolicyKind.RELIABILITY,
+    QoSPolicyKind.DURABILITY])
+
+
+def own_qos(qos: QoSProfile) -> QoSProfile:
+    """A copy of ``qos`` for one publisher or subscription (QoS overrides change it)."""
+    return copy.copy(qos)
 
 
 class Recorder(Protocol):
@@ -135,9 +156,11 @@ class TyreNode(Node):
         for wheel in self._wheels:
             frame = self._frame_id(wheel)
             self._wrench_pub[wheel] = self.create_publisher(
-                WrenchStamped, f'{wheel}/wrench', OUTPUT_QOS)
+                WrenchStamped, f'{wheel}/wrench', own_qos(OUTPUT_QOS),
+                qos_overriding_options=QOS_OVERRIDES)
             self._patch_pub[wheel] = self.create_publisher(
-                DiagnosticArray, f'{wheel}/patch', OUTPUT_QOS)
+                DiagnosticArray, f'{wheel}/patch', own_qos(OUTPUT_QOS),
+                qos_overriding_options=QOS_OVERRIDES)
             self._wrench_enc[wheel] = WrenchStampedEncoder(frame)
             self._patch_enc[wheel] = PatchEncoder(
                 f'{self.get_name()}: {wheel} patch', wheel, frame)
@@ -210,8 +233,9 @@ class TyreNode(Node):
         events = SubscriptionEventCallbacks(incompatible_qos=on_incompatible)
         # raw: the CDR bytes, decoded with struct (rclpy's deserialization costs ~4 us
         # per message) and recorded as received
-        sub = self.create_subscription(Float64, topic, on_message, qos,
-                                       event_callbacks=events, raw=True)
+        sub = self.create_subscription(Float64, topic, on_message, own_qos(qos),
+                                       event_callbacks=events, raw=True,
+                                       qos_overriding_options=QOS_OVERRIDES)
         self._subscriptions_by_input[(wheel, name)] = sub
         self._topic_names[(wheel, name)] = sub.topic_name  # resolved once, not per message
 
@@ -513,12 +537,13 @@ class TyreNode(Node):
         recorder = self._recorder
         assert recorder is not None
         for sub in self._subscriptions_by_input.values():
-            recorder.add_topic(sub.topic_name, 'std_msgs/msg/Float64', self._input_qos)
+            recorder.add_topic(sub.topic_name, 'std_msgs/msg/Float64', sub.qos_profile)
         for pub in self._wrench_pub.values():
-            recorder.add_topic(pub.topic_name, 'geometry_msgs/msg/WrenchStamped', OUTPUT_QOS)
+            recorder.add_topic(pub.topic_name, 'geometry_msgs/msg/WrenchStamped',
+                               pub.qos_profile)
         for pub in [*self._patch_pub.values(), self._diag_pub]:
             recorder.add_topic(pub.topic_name, 'diagnostic_msgs/msg/DiagnosticArray',
-                               OUTPUT_QOS)
+                               pub.qos_profile)
         recorder.add_topic(self._reset_pub.topic_name, 'std_msgs/msg/Header', OUTPUT_QOS)
         if self._vehicle is not None:
             self._vehicle.register_recording(recorder)

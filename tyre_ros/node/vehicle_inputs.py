@@ -167,9 +167,11 @@ class VehicleFrontEnd:
         node, values = self.node, self._values
         handlers = {'odom': self._on_odom, 'joint_states': self._on_joint_states,
                     'imu': self._on_imu}
+        from tyre_ros.node.tyre_node import QOS_OVERRIDES, own_qos  # the QoS overrides
         for name, (msg_class, _) in INPUT_TYPES.items():
-            qos = input_qos(base_qos, name, values)
-            sub = node.create_subscription(msg_class, name, handlers[name], qos, raw=True)
+            qos = own_qos(input_qos(base_qos, name, values))
+            sub = node.create_subscription(msg_class, name, handlers[name], qos, raw=True,
+                                           qos_overriding_options=QOS_OVERRIDES)
             self.subscriptions[name] = sub
             self.topic_names[name] = sub.topic_name
             self.qos[name] = qos
@@ -178,13 +180,16 @@ class VehicleFrontEnd:
         for index, wheel in enumerate(self.wheels):
             def on_camber(raw: bytes, index: int = index, key: str = f'{wheel}/camber') -> None:
                 self._on_camber(index, key, raw)
-            sub = node.create_subscription(Float64, f'{wheel}/camber', on_camber, camber_qos,
-                                           raw=True)
+            sub = node.create_subscription(Float64, f'{wheel}/camber', on_camber,
+                                           own_qos(camber_qos), raw=True,
+                                           qos_overriding_options=QOS_OVERRIDES)
             self.subscriptions[f'{wheel}/camber'] = sub
             self.topic_names[f'{wheel}/camber'] = sub.topic_name
-            self.qos[f'{wheel}/camber'] = camber_qos
+            self.qos[f'{wheel}/camber'] = sub.qos_profile
         base = str(self.vehicle.base_frame)
-        self.wrench_pub = node.create_publisher(WrenchStamped, 'vehicle_wrench', output_qos)
+        self.wrench_pub = node.create_publisher(WrenchStamped, 'vehicle_wrench',
+                                                own_qos(output_qos),
+                                                qos_overriding_options=QOS_OVERRIDES)
         self.wrench_enc = WrenchStampedEncoder(base)
         node._topic_names[self.wrench_pub] = self.wrench_pub.topic_name
         self.tf_pub: Any = None
