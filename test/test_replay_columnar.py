@@ -419,3 +419,35 @@ def test_tool_patches_and_several_bags(tmp_path, capsys) -> None:
                  '--jobs', '2']) == 2
     err = capsys.readouterr().err
     assert 'failed:' in err and 'c.mcap' in err and 'Traceback' not in err
+
+
+@settings(max_examples=60, deadline=None)
+@given(sizes=st.lists(st.tuples(st.integers(0, 2), st.integers(0, 300),
+                                st.integers(0, 10 ** 6)), max_size=80),
+       split=st.integers(0, 80), chunk_size=st.sampled_from([64, 700, 1 << 20]),
+       compression=st.sampled_from(['zstd', '']))
+def test_mcap_add_messages_writes_the_bytes_of_add_message(sizes, split, chunk_size,
+                                                           compression) -> None:
+    import io
+
+    from tyre_ros.bag.mcap_write import McapWriter
+    files = []
+    for bulk in (False, True):
+        buf = io.BytesIO()
+        w = McapWriter(buf, chunk_size=chunk_size, compression=compression)
+        w.start()
+        sid = w.register_schema('std_msgs/msg/String', 'ros2msg', b'string data')
+        cids = [w.register_channel(f'/t{k}', 'cdr', sid) for k in range(3)]
+        rows = [(cids[c], t, bytes([k % 251]) * n, t + 1, k) for k, (c, n, t) in
+                enumerate(sizes)]
+        if bulk:
+            for part in (rows[:split], rows[split:]):
+                if part:
+                    c, t, d, p, q = zip(*part, strict=True)
+                    w.add_messages(c, t, list(d), p, q)
+        else:
+            for c, t, d, p, q in rows:
+                w.add_message(c, t, d, p, sequence=q)
+        w.finish()
+        files.append(buf.getvalue())
+    assert files[0] == files[1]

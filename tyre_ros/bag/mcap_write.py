@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections.abc import Callable, Mapping
-from typing import Final, Protocol
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, Final, Protocol
 
 import zstandard
 
@@ -260,6 +260,65 @@ class McapWriter:
         self._chunk_messages += 1
         if len(chunk) > self._chunk_size:
             self._close_chunk()
+
+    def add_messages(self, channel_ids: Any, log_times: Any, datas: Sequence[bytes],
+                     publish_times: Any, sequences: Any) -> None:
+        """``add_message`` for many messages at once, in order: the same records, message
+        indexes and chunk boundaries, built a chunk at a time (numpy for the fixed heads).
+        The integer columns are sequences or numpy arrays of one length with ``datas``."""
+        import numpy as np
+        n = len(datas)
+        if not n:
+            return
+        self._check_writing()
+        cids = np.asarray(channel_ids, dtype=np.int64)
+        unknown = set(np.unique(cids).tolist()) - set(self._channels)
+        if unknown:
+            raise McapError(f'unknown channel id {min(unknown)}')
+        lengths = np.fromiter(map(len, datas), dtype=np.int64, count=n)
+        head = np.zeros(n, dtype=np.dtype([('op', 'u1'), ('len', '<u8'), ('cid', '<u2'),
+                                           ('seq', '<u4'), ('log', '<u8'), ('pub', '<u8')]))
+        head['op'] = OP_MESSAGE
+        head['len'] = _MESSAGE_FIXED + lengths
+        head['cid'] = cids
+        head['seq'] = np.asarray(sequences, dtype=np.int64) & 0xFFFFFFFF
+        logs = np.asarray(log_times, dtype=np.int64)
+        head['log'] = logs
+        head['pub'] = np.asarray(publish_times, dtype=np.int64)
+        raw = head.tobytes()
+        size = _MESSAGE_HEAD.size
+        total = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(size + lengths, out=total[1:])
+        pos = 0
+        while pos < n:
+            room = max(self._chunk_size - len(self._chunk), 0)   # > size: closes after one
+            end = int(np.searchsorted(total, total[pos] + room, side='right'))
+            close = end <= n
+            end = min(end, n)
+            at = len(self._chunk) + total[pos:end] - total[pos]
+            parts: list[bytes] = [b''] * (2 * (end - pos))
+            parts[0::2] = [raw[i * size:(i + 1) * size] for i in range(pos, end)]
+            parts[1::2] = datas[pos:end]
+            self._chunk += b''.join(parts)
+            seg = cids[pos:end]
+            order, first = np.unique(seg, return_index=True)
+            for cid in order[np.argsort(first)].tolist():
+                sel = seg == cid
+                entries = np.empty((int(sel.sum()), 2), dtype='<u8')
+                entries[:, 0] = logs[pos:end][sel]
+                entries[:, 1] = at[sel]
+                index = self._message_indexes.setdefault(cid, bytearray())
+                index += entries.tobytes()
+            lo, hi = int(logs[pos:end].min()), int(logs[pos:end].max())
+            if self._chunk_messages:
+                self._chunk_start = min(self._chunk_start, lo)
+                self._chunk_end = max(self._chunk_end, hi)
+            else:
+                self._chunk_start, self._chunk_end = lo, hi
+            self._chunk_messages += end - pos
+            pos = end
+            if close:
+                self._close_chunk()
 
     def flush(self) -> None:
         """Close the open chunk if it holds messages (chunk + message indexes), flush the sink.

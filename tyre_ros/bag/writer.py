@@ -22,7 +22,7 @@ import queue
 import re
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -436,6 +436,53 @@ class BagWriter:
         self._queue.put((topic, bytes(cdr_bytes), int(log_time_ns),
                          int(log_time_ns if publish_time_ns is None else publish_time_ns)))
         return True
+
+    def write_many(self, topics: Sequence[str], which: Sequence[int],
+                   datas: Sequence[bytes], log_times_ns: Sequence[int]) -> bool:
+        """Write many serialized messages at once, in order: message ``k`` on topic
+        ``topics[which[k]]`` (the replay's bulk output). Waits for the queue first (after
+        ``write`` calls: ``flush``), then writes in the caller's thread; never drops. False
+        if the recording has failed (counted in :attr:`lost`; ``close`` says why)."""
+        if self._error is not None:
+            self._lost_refused += len(datas)
+            return False
+        self._check_open()
+        for topic in topics:
+            if topic not in self._topics:
+                raise BagError(f'unknown topic {topic!r}: call add_topic first',
+                               source=str(self.file_path))
+        if self._queued_bytes:
+            try:
+                self.flush(60.0)
+            except BagError:
+                pass  # the failure is reported below and by close()
+        self._guarded(self._write_many, topics, which, datas, log_times_ns)
+        return self._error is None
+
+    def _write_many(self, topics: Sequence[str], which: Sequence[int], datas: Sequence[bytes],
+                    log_times_ns: Sequence[int]) -> None:
+        import numpy as np
+        infos = [self._topics[t] for t in topics]
+        pick = np.asarray(which, dtype=np.int64)
+        times = np.asarray(log_times_ns, dtype=np.int64)
+        cids = np.asarray([i.channel_id for i in infos], dtype=np.int64)[pick]
+        seqs = np.empty(pick.size, dtype=np.int64)
+        for k, info in enumerate(infos):
+            sel = np.flatnonzero(pick == k)
+            seqs[sel] = info.sequence + np.arange(sel.size)
+        self._mcap.add_messages(cids, times, datas, times, seqs)
+        for k, info in enumerate(infos):
+            count = int(np.count_nonzero(pick == k))
+            info.sequence += count
+            info.count += count
+        self.written += pick.size
+        if pick.size:
+            lo, hi = int(times.min()), int(times.max())
+            self._start_ns = lo if self._start_ns is None else min(self._start_ns, lo)
+            self._end_ns = hi if self._end_ns is None else max(self._end_ns, hi)
+        if self._mcap.chunk_count != self._chunks_seen:
+            self._chunks_seen = self._mcap.chunk_count
+            self._after_chunks()
 
     def flush(self, timeout_s: float = 10.0) -> None:
         """Block until everything enqueued so far is in the file (chunk closed)."""

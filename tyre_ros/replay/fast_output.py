@@ -7,13 +7,13 @@
 * ``write_bag``: ``output.write_bag`` with wrenches from ``wrench_stamped_batch`` and
   patches from ``encode_patches``, in the same order (per wheel by stamp, a wrench before
   the patch of its sample), patches as recorded (``patches='all'``), none, or every N-th
-  valid sample. The writer's queue is drained every 16 MiB, so the replay never outruns it
-  (it drops messages beyond its 64 MiB) and queued messages take bounded memory.
+  valid sample. They are encoded a window at a time and handed to the writer's
+  ``write_many`` (whole chunks, in the caller's thread: nothing queued, nothing dropped).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -26,8 +26,8 @@ from tyre_ros.core.conventions import Status, regime_text
 
 WRENCH_TYPE = 'geometry_msgs/msg/WrenchStamped'
 PATCH_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
-#: drain the writer's queue after this many bytes (it drops beyond its limit)
-DRAIN_BYTES = 16 << 20
+#: messages encoded and written at a time
+WINDOW = 65536
 _NS = 1_000_000_000
 _PADS = (b'', b'\x00', b'\x00\x00', b'\x00\x00\x00')
 
@@ -151,9 +151,11 @@ class PatchBatchEncoder:
 
 
 def write_bag(replay: Any, out: str | Path, *, node_name: str = 'tyre_node',
-              compression: str = 'zstd', patches: int | None = None) -> dict[str, int]:
+              compression: str = 'zstd', patches: int | None = None,
+              window: int = WINDOW) -> dict[str, int]:
     """``output.write_bag`` in bulk (see the module docstring); ``patches``: None = every
-    ``patch_decimation``-th as the node, 0 = no patch topic, N = every N-th."""
+    ``patch_decimation``-th as the node, 0 = no patch topic, N = every N-th. Messages are
+    encoded and written ``window`` at a time (bounded memory)."""
     from tyre_ros.replay.engine import wrench_values
     from tyre_ros.replay.output import _write_vehicle_wrench
     ns = replay.layout.namespace
@@ -166,9 +168,7 @@ def write_bag(replay: Any, out: str | Path, *, node_name: str = 'tyre_node',
             writer.add_topic(wrench_topic, WRENCH_TYPE)
             if patches != 0:
                 writer.add_topic(patch_topic, PATCH_TYPE)
-            stamps: list[npt.NDArray[np.int64]] = []
-            raws: list[list[bytes]] = []
-            kinds: list[npt.NDArray[np.int8]] = []
+            sources: list[tuple[int, npt.NDArray[np.int64], Callable[..., list[bytes]]]] = []
             patch_count = 0
             for idx, result in sorted(data.results, key=lambda r: int(r[0][0])):
                 segment = replay.segments[int(data.segment[idx[0]])]
@@ -176,12 +176,9 @@ def write_bag(replay: Any, out: str | Path, *, node_name: str = 'tyre_node',
                 frame = str(values['frame_id_template']).format(wheel=wheel)
                 every = int(values['patch_decimation']) if patches is None else patches
                 ok = np.asarray(result.status) == Status.OK
-                keep = idx[ok]
-                t = data.t_ns[keep]
+                t = data.t_ns[idx[ok]]
                 cols = wrench_values(result, data.inputs['fz'][idx], ok)
-                stamps.append(t)
-                raws.append(wrench_stamped_batch(t, frame, cols))
-                kinds.append(np.zeros(t.size, dtype=np.int8))
+                sources.append((0, t, _wrench_encoder(t, frame, cols)))
                 if every:
                     states = {k: v[idx] for k, v in
                               getattr(replay, 'states', {}).get(wheel, {}).items()}
@@ -190,30 +187,44 @@ def write_bag(replay: Any, out: str | Path, *, node_name: str = 'tyre_node',
                     count = patch_count + 1 + np.arange(t.size)
                     chosen = np.flatnonzero(count % every == 0)
                     encoder = PatchBatchEncoder(f'{node_name}: {wheel} patch', wheel, frame)
-                    stamps.append(t[chosen])
-                    raws.append(encoder.encode(t[chosen], patch, chosen, segment.model.kind))
-                    kinds.append(np.ones(chosen.size, dtype=np.int8))
+                    sources.append((1, t[chosen], _patch_encoder(encoder, t[chosen], patch,
+                                                                 chosen, segment.model.kind)))
                 patch_count += t.size
-            if not stamps:
+            if not sources:
                 continue
-            t_all = np.concatenate(stamps)
-            kind = np.concatenate(kinds)
-            order = np.lexsort((np.arange(t_all.size), kind, t_all)).tolist()
-            flat = [m for part in raws for m in part]
-            topics = (wrench_topic, patch_topic)
-            t_list = t_all.tolist()
-            k_list = kind.tolist()
-            queued = 0
-            write = writer.write
-            for j in order:   # a refused message: the writer has failed; close() says why
-                raw = flat[j]
-                write(topics[k_list[j]], raw, t_list[j])
-                queued += len(raw)
-                if queued > DRAIN_BYTES:
-                    writer.flush(60.0)
-                    queued = 0
+            t_all = np.concatenate([s[1] for s in sources])
+            kind = np.concatenate([np.full(s[1].size, s[0], dtype=np.int64) for s in sources])
+            src = np.concatenate([np.full(s[1].size, j, dtype=np.int64)
+                                  for j, s in enumerate(sources)])
+            local = np.concatenate([np.arange(s[1].size, dtype=np.int64) for s in sources])
+            order = np.lexsort((np.arange(t_all.size), kind, t_all))
+            topics = (wrench_topic, patch_topic) if patches != 0 else (wrench_topic,)
+            for lo in range(0, order.size, window):
+                part = order[lo:lo + window]
+                raws: list[bytes] = [b''] * part.size
+                for j in np.unique(src[part]).tolist():
+                    at = np.flatnonzero(src[part] == j)
+                    for k, raw in zip(at.tolist(), sources[j][2](local[part][at]),
+                                      strict=True):
+                        raws[k] = raw
+                writer.write_many(topics, kind[part], raws, t_all[part])
             n_patch = int(kind.sum())
             counts[wrench_topic] = counts.get(wrench_topic, 0) + t_all.size - n_patch
             if n_patch:
                 counts[patch_topic] = counts.get(patch_topic, 0) + n_patch
     return counts
+
+
+def _wrench_encoder(t: npt.NDArray[np.int64], frame: str,
+                    cols: Sequence[npt.NDArray[np.float64]]) -> Callable[..., list[bytes]]:
+    def encode(sel: npt.NDArray[np.int64]) -> list[bytes]:
+        return wrench_stamped_batch(t[sel], frame, [c[sel] for c in cols])
+    return encode
+
+
+def _patch_encoder(encoder: PatchBatchEncoder, t: npt.NDArray[np.int64],
+                   patch: Mapping[str, Any], chosen: npt.NDArray[np.intp], kind: str
+                   ) -> Callable[..., list[bytes]]:
+    def encode(sel: npt.NDArray[np.int64]) -> list[bytes]:
+        return encoder.encode(t[sel], patch, chosen[sel], kind)
+    return encode
