@@ -5,10 +5,13 @@
 * a mistyped parameter (``-p`` or params file) warns at start-up, naming the closest one.
 * ``qos_overrides./<topic>.{subscription,publisher}.<policy>`` changes the QoS the node
   requests and offers (seen from another node's graph queries).
+* a relative ``magic_formula.tir_file`` is found next to the params file; a missing one is
+  a start-up error listing every place looked at.
 """
 
 from __future__ import annotations
 
+import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -16,9 +19,11 @@ from typing import Any
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
-from test_node_support import PARAMS, WHEELS, NodeProcess, Tester
+from test_node_support import PARAMS, REPO, WHEELS, NodeProcess, Tester
 
 from tyre_ros.node.ros_params import unknown_parameters
+
+TIR = REPO / 'config' / 'tyres' / 'pacejka2012_205_60R15.tir'
 
 
 def _names(diagnostics: list[DiagnosticArray]) -> set[tuple[str, str]]:
@@ -125,3 +130,30 @@ def test_qos_overrides_change_the_offered_and_requested_qos(tmp_path: Path) -> N
     assert (f"unknown parameter 'qos_overrides.{ns}/fl/sped.subscription.reliability' "
             f"ignored (not a tyre_node parameter; did you mean 'qos_overrides.{ns}/fl/speed."
             "subscription.reliability'?)") in log
+
+
+def test_tir_file_relative_to_the_params_file(tmp_path: Path) -> None:
+    (tmp_path / 'tyres').mkdir()
+    shutil.copy(TIR, tmp_path / 'tyres' / 'next_to_params.tir')
+    doc = yaml.safe_load(PARAMS.read_text())
+    doc['/**/tyre_node']['ros__parameters']['model'] = 'magic_formula'
+    doc['/**/tyre_node']['ros__parameters']['magic_formula']['tir_file'] = \
+        'tyres/next_to_params.tir'
+    params = tmp_path / 'mf.yaml'
+    params.write_text(yaml.safe_dump(doc))
+    proc = NodeProcess(tmp_path, '/tir_rel', params_file=params)  # cwd: the repository
+    try:
+        assert _wait_for(proc, 'serving wheels'), proc.stderr()
+    finally:
+        rc = proc.stop()
+    assert rc == 0, proc.stderr()
+    assert 'magic_formula (tyres/next_to_params.tir) model' in proc.stderr() + proc.stdout()
+
+    doc['/**/tyre_node']['ros__parameters']['magic_formula']['tir_file'] = 'tyres/none.tir'
+    params.write_text(yaml.safe_dump(doc))
+    bad = NodeProcess(tmp_path, '/tir_missing', params_file=params)
+    rc = bad.proc.wait(60)
+    assert rc == 2, bad.stderr()
+    assert (f"tyre_node: error: magic_formula.tir_file: file 'tyres/none.tir' not found; "
+            f"looked in: {tmp_path / 'tyres/none.tir'}; {REPO / 'tyres/none.tir'}"
+            ) in bad.stderr(), bad.stderr()

@@ -17,7 +17,7 @@ import difflib
 import os
 import re
 import string
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
@@ -364,17 +364,19 @@ def check_setting(name: str, value: Any) -> Any:
     return value
 
 
-def load_tyre_file(path: str) -> Any:
-    """Load a .tir property file with the core loader (imported lazily)."""
+def load_tyre_file(path: str, params_files: Sequence[str] = ()) -> Any:
+    """Load a .tir property file with the core loader (imported lazily); ``path`` may be
+    ``package://...``, absolute, or relative to a params file or the current directory
+    (``tyre_ros.paths.resolve_tir_path``; the error lists every place looked at)."""
     try:
         from tyre_ros.core.tir import load_tir
     except ImportError as exc:  # being written in parallel; report instead of crashing
         raise TyreModelError(f'the .tir loader is not available ({exc})',
                              key='magic_formula.tir_file') from None
-    if not Path(path).is_file():
-        raise TyreModelError(f'file {path!r} does not exist', key='magic_formula.tir_file')
+    from tyre_ros.paths import resolve_tir_path
+    found = resolve_tir_path(path, params_files)
     try:
-        return load_tir(path)
+        return load_tir(found)
     except TyreModelError:
         raise
     except Exception as exc:  # the loader's own error types: report, do not crash
@@ -385,7 +387,9 @@ def load_tyre_file(path: str) -> Any:
 class ModelBuilder:
     """Builds ``TyreModel`` candidates from parameter values; caches the loaded .tir file."""
 
-    def __init__(self) -> None:
+    def __init__(self, params_files: Sequence[str] = ()) -> None:
+        #: the params files a relative .tir path is looked up next to (then the cwd)
+        self.params_files = tuple(params_files)
         self._tyre_path: str | None = None
         self._tyre: Any = None
         self._pending: tuple[str, Any] | None = None
@@ -407,7 +411,7 @@ class ModelBuilder:
         self._pending = None
         if path and ('magic_formula.tir_file' in set(changed) or (
                 kind == 'magic_formula' and path != self._tyre_path)):
-            tyre = load_tyre_file(path)
+            tyre = load_tyre_file(path, self.params_files)
             self._pending = (path, tyre)
         elif path and path == self._tyre_path:
             tyre = self._tyre

@@ -25,6 +25,7 @@ the wheel states it derives go through ``_compute`` like the topic samples, and 
 from __future__ import annotations
 
 import copy
+import sys
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -65,6 +66,7 @@ from tyre_ros.node.diagnostics import (
 )
 from tyre_ros.node.messages import PatchEncoder, WrenchStampedEncoder, float64_value
 from tyre_ros.node.input_options import apply_timeouts, input_qos
+from tyre_ros.node.main import params_files
 
 NODE_NAME: Final[str] = 'tyre_node'
 DIAGNOSTICS_PERIOD: Final[float] = 1.0  #: s
@@ -111,7 +113,9 @@ class TyreNode(Node):
         for name, value in list(values.items()):
             values[name] = ros_params.check_setting(name, value)
         self._values: dict[str, Any] = values
-        self._builder = ros_params.ModelBuilder()
+        # a relative .tir path is looked up next to the --params-file(s), then in the cwd
+        self._builder = ros_params.ModelBuilder(params_files(
+            [*sys.argv, *(kwargs.get('cli_args') or ())]))
         self._model: TyreModel = self._builder.candidate(
             values, changed=('magic_formula.tir_file',))
         self._builder.commit()

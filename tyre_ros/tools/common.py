@@ -33,7 +33,8 @@ def add_model_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument('--set', dest='overrides', metavar='KEY=VALUE', action='append',
                        default=[], help='override one brush parameter (repeatable)')
     group.add_argument('--tir', metavar='FILE.tir',
-                       help='property file for --model magic_formula')
+                       help='property file for --model magic_formula: a path (absolute or '
+                            'relative to the current directory) or package://tyre_ros/...')
 
 
 def add_strict_option(parser: argparse.ArgumentParser) -> None:
@@ -64,7 +65,9 @@ def build_model(kind: str, params_file: str | None = None, overrides: Sequence[s
         if not tir_file:
             raise TyreModelError('--model magic_formula needs --tir FILE.tir', key='--tir')
         from tyre_ros.core.tir import load_tir
-        tyre = guarded_file(tir_file, lambda: load_tir(tir_file))
+        from tyre_ros.paths import resolve_tir_path
+        tyre = guarded_file(tir_file,
+                            lambda: load_tir(resolve_tir_path(tir_file, key='--tir')))
     return TyreModel(kind=kind, brush=brush, tyre=tyre)
 
 

@@ -13,6 +13,7 @@ import numpy as np
 from tyre_ros.core.conventions import SIGN_CONVENTION_TEXT
 from tyre_ros.core.errors import TyreModelError, TyreRosError
 from tyre_ros.core.params import SCHEMA_BY_NAME, BrushParams, parse_overrides
+from tyre_ros.paths import resolve_tir_path
 from tyre_ros.tools.common import check_writable_dir, check_writable_file, guarded_file
 
 
@@ -90,7 +91,8 @@ def run(args: argparse.Namespace) -> int:
     notes: dict[str, str] = {}
     tyre = None
     if args.tir:
-        tyre = guarded_file(args.tir, lambda: load_tir(args.tir))
+        tyre = guarded_file(args.tir,
+                            lambda: load_tir(resolve_tir_path(args.tir, key='--tir')))
         samples = samples_from_tir(tyre)
         fnomin = float(tyre['FNOMIN'])
         auto['unloaded_radius'] = float(tyre['UNLOADED_RADIUS'])

@@ -12,6 +12,7 @@ from typing import Any
 
 from tyre_ros.core.conventions import SIGN_CONVENTION_TEXT
 from tyre_ros.core.errors import TyreRosError
+from tyre_ros.paths import resolve_tir_path
 from tyre_ros.tools.common import guarded_file
 
 
@@ -62,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
     models: dict[str, ForceModel] = {}
     tyre = None
     if args.tir:
-        tyre = guarded_file(args.tir, lambda: load_tir(args.tir))
+        tyre = guarded_file(args.tir,
+                            lambda: load_tir(resolve_tir_path(args.tir, key='--tir')))
         models['Magic Formula'] = mf_model(tyre)
     params = None
     if args.params or args.overrides or tyre is None:
