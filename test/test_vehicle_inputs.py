@@ -287,6 +287,11 @@ def forces(m: WrenchStamped) -> tuple[float, ...]:
     return (f.x, f.y, f.z, t.x, t.y, t.z)
 
 
+def bits(m: WrenchStamped) -> bytes:
+    """The six wrench values as their float64 bits (-0.0 differs from 0.0)."""
+    return struct.pack('<6d', *forces(m))
+
+
 def test_node_publishes_every_wheel_and_the_vehicle_wrench(node: TyreNode) -> None:
     cap = Capture(node)
     assert node._vehicle.subscriptions['imu'].qos_profile.durability == \
@@ -370,6 +375,16 @@ def test_node_bad_vehicle_inputs(node: TyreNode) -> None:
     assert diag['/tyre_node: fl'].level == DiagnosticStatus.ERROR
     assert 'front_left_steer_joint' in diag['/tyre_node: fl'].message
     assert diag['/tyre_node: rr'].level in (DiagnosticStatus.OK, DiagnosticStatus.WARN)
+    # ... bit for bit: fr, rl, rr publish exactly the good tick's wrenches (same inputs)
+    for w in ('fr', 'rl', 'rr'):
+        assert bits(got[f'/{w}/wrench']) == bits(good[f'/{w}/wrench']), w
+    # NaN in one wheel's joint speed: that wheel invalid, the others bit for bit unchanged
+    vel = [v / 0.31 for v in (14.9, 15.3, 14.8, 15.1)] + [0.0, 0.0]
+    got = cap.tick(6 * S + 1, velocity=[math.nan, *vel[1:]])
+    assert '/fl/wrench' not in got and '/vehicle_wrench' not in got
+    for w in ('fr', 'rl', 'rr'):
+        assert bits(got[f'/{w}/wrench']) == bits(good[f'/{w}/wrench']), w
+    assert node._counters['fl'].invalid.get(Status.NAN_INPUT) == 2   # the twist, this one
     # a truncated odometry: ignored with a warning, the node goes on
     got = cap.tick(7 * S, raw_odom=odom(7 * S, 10.0)[:50])
     assert cap.front.decode_errors['odom'] == 1
@@ -406,6 +421,31 @@ def test_contact_frames_on_tf(node: TyreNode) -> None:
         assert (tr.x, tr.y, tr.z) == (x, y, 0.0)
         assert (q.x, q.y) == (0.0, 0.0)
         assert 2.0 * math.atan2(q.z, q.w) == pytest.approx(d, abs=1e-15)
+
+
+def test_shipped_vehicle_file_as_a_second_params_file(tmp_path: Any) -> None:
+    """``--params-file config/vehicle.yaml`` after the node's params file: ``inputs:
+    vehicle`` and every ``vehicle.*`` value come from the file (a copy with one value
+    changed, so that the defaults cannot pass for it)."""
+    import dataclasses
+    from pathlib import Path
+    shipped = Path(__file__).resolve().parents[1] / 'config' / 'vehicle.yaml'
+    text = shipped.read_text(encoding='utf-8')
+    assert text.count('mass: 1500.0') == 1
+    copy = tmp_path / 'vehicle.yaml'
+    copy.write_text(text.replace('mass: 1500.0', 'mass: 1234.5'), encoding='utf-8')
+    context = Context()
+    rclpy.init(context=context, args=['tyre_node', '--ros-args', '--params-file', str(PARAMS),
+                                      '--params-file', str(copy)])
+    node = TyreNode(context=context)
+    try:
+        assert node.get_parameter('inputs').value == 'vehicle'
+        assert node._vehicle is not None
+        assert node._vehicle.vehicle == dataclasses.replace(Vehicle(), mass=1234.5)
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
 
 
 def test_bad_vehicle_parameter_stops_start_up_naming_the_key() -> None:

@@ -279,6 +279,7 @@ def test_recording_replays_bit_for_bit(live: Live, tmp_path: Path) -> None:
         replay = run_vehicle_replay(bag)      # vehicle from the recorded vehicle.* params
         comparison = compare_with_recorded(bag, replay)
         rec_t, rec_v = recorded_wrenches(bag, f'{NS}/vehicle_wrench')
+        rec_wheels = {w: recorded_wrenches(bag, f'{NS}/{w}/wrench') for w in WHEELS}
         raw_patches = {w: [bytes(m.data) for m in bag.messages([f'{NS}/{w}/patch'])]
                        for w in WHEELS}
     assert replay.recorded_parameters and replay.vehicle == Vehicle()
@@ -289,6 +290,12 @@ def test_recording_replays_bit_for_bit(live: Live, tmp_path: Path) -> None:
         'fl': 203, 'fr': 204, 'rl': 204, 'rr': 204}
     assert replay.wrench_t_ns.tolist() == rec_t.tolist()
     assert np.array_equal(replay.wrench, rec_v)
+    # bit for bit, not only equal in value (-0.0 is not 0.0 here)
+    assert _bits(replay.wrench) == _bits(rec_v)
+    for w in WHEELS:
+        t, v = replay.wheels[w].wrenches()
+        assert t.tolist() == rec_wheels[w][0].tolist(), w
+        assert _bits(v) == _bits(rec_wheels[w][1]), w
     # the replay's patches decode to the node's (with the derived wheel states)
     write_replay_bag(replay, tmp_path / 'out')
     with open_bag(tmp_path / 'out') as out:
@@ -297,6 +304,10 @@ def test_recording_replays_bit_for_bit(live: Live, tmp_path: Path) -> None:
             assert mine == [_patch(r) for r in raw_patches[w]]
         t_out, v_out = recorded_wrenches(out, f'{NS}/vehicle_wrench')
     assert t_out.tolist() == rec_t.tolist() and np.array_equal(v_out, rec_v)
+
+
+def _bits(values: np.ndarray) -> bytes:
+    return np.ascontiguousarray(values, dtype=np.float64).tobytes()
 
 
 def _patch(raw: bytes) -> tuple[int, str, tuple[tuple[str, str], ...]]:
@@ -347,6 +358,14 @@ def test_cli_replay(live: Live, tmp_path: Path) -> None:
         t, v = recorded_wrenches(out, '/vehicle_wrench')
     assert t.tolist() == bag_stamps()
     assert np.allclose(v[:, 2], 1200.0 * car.gravity, rtol=1e-12)
+    # the shipped file, as documented: what the node (its defaults, the same car) published
+    shipped = cli('replay', str(live.source), '--vehicle', str(REPO / 'config' / 'vehicle.yaml'),
+                  '--out', str(tmp_path / 'shipped'))
+    assert shipped.returncode == 0, shipped.stderr
+    with open_bag(tmp_path / 'shipped') as out:
+        t, v = recorded_wrenches(out, '/vehicle_wrench')
+    assert t.tolist() == bag_stamps()
+    assert _bits(v) == _bits(np.array([live.vehicle[s] for s in bag_stamps()]))
     bad = cli('replay', str(live.source), '--out', str(tmp_path / 'x'), '--odom-topic',
               '/nothing')
     assert bad.returncode != 0 and 'Traceback' not in bad.stderr
