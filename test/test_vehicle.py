@@ -308,7 +308,8 @@ def test_driving_wheel_slip_is_positive() -> None:
 
 
 def test_reversing_signs() -> None:
-    """MODEL.md section 1 with |Vx|: reverse free rolling is slip 0, a locked wheel in
+    """MODEL.md section 8 (|Vx| in the denominators, section 1's force signs): reverse
+    free rolling is slip 0, a locked wheel in
     reverse is slip +1 (the force it gives, Fx > 0, pushes forward: it brakes), and
     tan(alpha) = Vy/|Vx| keeps alpha > 0 -> Fy < 0 opposing a slide to the left."""
     vx = -5.0
