@@ -12,6 +12,9 @@
     input_timeout: 0.5           # s; older inputs are stale
     frame_id_template: '{wheel}_contact'
     patch_decimation: 1          # publish <wheel>/patch every Nth computation
+    patch:
+      strings: true              # <wheel>/patch: DiagnosticArray, values as exact text
+      numeric: false             # <wheel>/patch_values: Float64MultiArray (plots directly)
     qos:
       reliability: best_effort   # best_effort | reliable (subscriptions)
       depth: 10

@@ -7,6 +7,8 @@
   requests and offers (seen from another node's graph queries).
 * a relative ``magic_formula.tir_file`` is found next to the params file; a missing one is
   a start-up error listing every place looked at.
+* ``patch.numeric``: ``<wheel>/patch_values`` (Float64MultiArray) carries the numbers of
+  ``<wheel>/patch`` in the documented layout; ``patch.strings: false`` drops the strings.
 """
 
 from __future__ import annotations
@@ -16,11 +18,26 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
-from test_node_support import PARAMS, REPO, WHEELS, NodeProcess, Tester
+from rclpy.serialization import deserialize_message, serialize_message
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from test_node_support import (
+    PARAMS,
+    RELIABLE,
+    REPO,
+    WHEELS,
+    NodeProcess,
+    Tester,
+    inputs_for,
+    kv,
+    stamp_ns,
+)
 
+from tyre_ros.core.conventions import regime_text
+from tyre_ros.node.messages import PatchValuesEncoder
 from tyre_ros.node.ros_params import unknown_parameters
 
 TIR = REPO / 'config' / 'tyres' / 'pacejka2012_205_60R15.tir'
@@ -157,3 +174,86 @@ def test_tir_file_relative_to_the_params_file(tmp_path: Path) -> None:
     assert (f"tyre_node: error: magic_formula.tir_file: file 'tyres/none.tir' not found; "
             f"looked in: {tmp_path / 'tyres/none.tir'}; {REPO / 'tyres/none.tir'}"
             ) in bad.stderr(), bad.stderr()
+
+
+def _raw_listener(t: Tester, topic: str, msg_type: Any, out: list[Any]) -> None:
+    t.subs.append(t.node.create_subscription(msg_type, topic, out.append, RELIABLE))
+
+
+def test_patch_values_equal_the_patch_strings(tmp_path: Path) -> None:
+    ns = '/patch_num'
+    bag = tmp_path / 'rec'
+    proc = NodeProcess(tmp_path, ns, extra=('-p', 'patch.numeric:=true',
+                                            '-p', f'record.path:={bag}'))
+    t = Tester()
+    values: list[Float64MultiArray] = []
+    try:
+        t.publishers(ns, ('fl',))
+        t.listen(ns, ('fl',))
+        _raw_listener(t, f'{ns}/fl/patch_values', Float64MultiArray, values)
+        t.wait_discovery()
+        t.warm_up(('fl',))
+        values.clear()
+        for tick in range(20):
+            n = len(t.patches['fl'])
+            t.send('fl', inputs_for(tick, 0))
+            assert t.spin_until(lambda n=n: len(t.patches['fl']) > n), proc.stderr()
+        assert t.spin_until(lambda: len(values) >= 20), (len(values), proc.stderr())
+    finally:
+        t.close()
+        rc = proc.stop()
+    assert rc == 0, proc.stderr()
+    # data[0] is the stamp in s, computed as t_ns * 1e-9 from the patch's stamp
+    by_stamp = {stamp_ns(p) * 1e-9: p.status[0] for p in t.patches['fl']}
+    fields = values[0].layout.dim[0].label.split(',')
+    compared = 0
+    for msg in values:
+        dim = msg.layout.dim[0]
+        assert dim.label.split(',') == fields and dim.size == dim.stride == len(fields)
+        assert msg.layout.data_offset == 0 and len(msg.data) == len(fields)
+        status = by_stamp.get(msg.data[0])
+        if status is None:  # a late answer to a warm-up tick (its patch was dropped)
+            continue
+        text = kv(status)
+        # the documented layout: stamp, then the patch's keys in order, without model
+        assert fields == ['stamp', *[v.key for v in status.values if v.key != 'model']]
+        for name, number in zip(fields[1:], msg.data[1:], strict=True):
+            if name == 'regime':
+                assert regime_text(int(number)) == text[name] == status.message
+            else:
+                assert number == float(text[name]), name  # bit for bit (repr round trip)
+        compared += 1
+    assert compared >= 20
+    assert fields[:3] == ['stamp', 'contact_half_length', 'transition_x']
+    # recorded too, the bytes published
+    from tyre_ros.bag import open_bag
+    with open_bag(bag) as rec:
+        recorded = [deserialize_message(bytes(m.data), Float64MultiArray)
+                    for m in rec.messages([f'{ns}/fl/patch_values'])]
+    assert [list(m.data) for m in values] == [list(m.data) for m in recorded[-len(values):]]
+
+
+def test_patch_strings_off_removes_the_diagnostic_array(tmp_path: Path) -> None:
+    ns = '/patch_off'
+    proc = NodeProcess(tmp_path, ns, extra=('-p', 'patch.strings:=false',
+                                            '-p', 'patch.numeric:=true'))
+    t = Tester()
+    try:
+        assert t.spin_until(lambda: bool(t.node.get_publishers_info_by_topic(
+            f'{ns}/fl/patch_values')), 30.0), proc.stderr()
+        assert t.node.get_publishers_info_by_topic(f'{ns}/fl/patch') == []
+    finally:
+        t.close()
+        assert proc.stop() == 0, proc.stderr()
+
+
+def test_patch_values_encoder_matches_rclpy() -> None:
+    columns = {'contact_half_length': np.array([0.05, 0.07]), 'regime': np.array([0.0, 2.0]),
+               'x': [1.0, -2.5e-300]}
+    raw = PatchValuesEncoder().encode(1_700_000_000_123_456_789, columns, 1)
+    msg = deserialize_message(raw, Float64MultiArray)
+    ref = Float64MultiArray(data=[1_700_000_000_123_456_789 * 1e-9, 0.07, 2.0, -2.5e-300])
+    ref.layout.dim = [MultiArrayDimension(label='stamp,contact_half_length,regime,x', size=4,
+                                          stride=4)]
+    assert msg == ref
+    assert len(raw) == len(serialize_message(ref))  # padding bytes aside, the same layout

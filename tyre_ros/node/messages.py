@@ -8,13 +8,23 @@ the recorder stores the very bytes that went out. The encoders live in
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
+import struct
+from collections.abc import Mapping, Sequence
+from typing import Any, Final
 
-from tyre_ros.bag.cdr_write import SingleStatusEncoder, WrenchStampedEncoder, float64_value
+from tyre_ros.bag.cdr_write import (
+    CDR_LE,
+    SingleStatusEncoder,
+    WrenchStampedEncoder,
+    float64_value,
+)
 from tyre_ros.core.conventions import regime_text
 
-__all__ = ['PatchEncoder', 'WrenchStampedEncoder', 'float64_value', 'format_value']
+__all__ = ['PATCH_VALUES_TYPE', 'PatchEncoder', 'PatchValuesEncoder', 'WrenchStampedEncoder',
+           'float64_value', 'format_value', 'patch_value_fields']
+
+#: ``<wheel>/patch_values``: the patch as numbers (``patch.numeric``)
+PATCH_VALUES_TYPE: Final[str] = 'std_msgs/msg/Float64MultiArray'
 
 
 def format_value(key: str, value: Any) -> str:
@@ -67,3 +77,48 @@ class PatchEncoder:
             texts.append(text)
         texts.append(model)
         return encoder.encode(t_ns, 0, message, texts)
+
+
+def patch_value_fields(columns: Sequence[str]) -> tuple[str, ...]:
+    """The fields of ``<wheel>/patch_values``, in ``data`` order: ``stamp`` (the stamp of
+    the wrench it belongs to, in s), then the patch columns in the order of ``<wheel>/patch``
+    (``regime`` as its code: 0 adhesion ... see ``core.conventions.Regime``); no ``model``
+    (a text)."""
+    return ('stamp', *columns)
+
+
+class PatchValuesEncoder:
+    """The serialized ``<wheel>/patch_values`` (``std_msgs/Float64MultiArray``) of one wheel.
+
+    Layout, fixed for a set of patch columns (a model switch changes it): one dimension,
+    ``label`` = the field names joined by ``,`` (``patch_value_fields``), ``size`` = ``stride``
+    = the number of fields, ``data_offset`` 0; ``data[i]`` is field ``i``. Every message
+    carries its layout, so a recording or a plot needs nothing else. The constant part is
+    encoded once per set of columns; a message costs one ``struct.pack``.
+    """
+
+    def __init__(self) -> None:
+        self._encoders: dict[tuple[str, ...], tuple[bytes, struct.Struct]] = {}
+
+    def encode(self, t_ns: int, columns: Mapping[str, Any], index: int) -> bytes:
+        keys = tuple(columns)
+        encoder = self._encoders.get(keys)
+        if encoder is None:
+            encoder = self._encoders[keys] = _multiarray_prefix(patch_value_fields(keys))
+        prefix, packer = encoder
+        values = [t_ns * 1e-9]
+        for column in columns.values():
+            values.append(float(column.item(index) if hasattr(column, 'item')
+                                else column[index]))
+        return prefix + packer.pack(*values)
+
+
+def _multiarray_prefix(fields: Sequence[str]) -> tuple[bytes, struct.Struct]:
+    """The CDR bytes of a Float64MultiArray up to its doubles, and their packer."""
+    label = ','.join(fields).encode()
+    n = len(fields)
+    body = struct.pack('<II', 1, len(label) + 1) + label + b'\x00'
+    body += b'\x00' * (-len(body) & 3)
+    body += struct.pack('<IIII', n, n, 0, n)  # size, stride, data_offset, len(data)
+    body += b'\x00' * (-len(body) & 7)  # doubles align to 8 (after the encapsulation)
+    return CDR_LE + body, struct.Struct(f'<{n}d')

@@ -89,6 +89,13 @@ SETTINGS: Final[tuple[Setting, ...]] = (
     Setting('patch_decimation', 1,
             'Publish <wheel>/patch every Nth computation of that wheel (0 = never). Can '
             'change live.', int_range=(0, 1000000)),
+    Setting('patch.strings', True,
+            'Publish <wheel>/patch: the contact-patch state as a DiagnosticArray (values as '
+            'text, exact). Read-only.', read_only=True),
+    Setting('patch.numeric', False,
+            'Publish <wheel>/patch_values: the same patch as a std_msgs/Float64MultiArray '
+            '(stamp, then the patch columns; layout.dim[0].label names them, comma-separated) '
+            'that Foxglove and PlotJuggler plot directly. Read-only.', read_only=True),
     Setting('qos.reliability', 'best_effort',
             'Reliability of the input subscriptions: best_effort (accepts reliable and '
             'best-effort publishers) | reliable. Read-only.', read_only=True,

@@ -47,7 +47,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 from rclpy.qos_overriding_options import QoSOverridingOptions
-from std_msgs.msg import Float64, Header
+from std_msgs.msg import Float64, Float64MultiArray, Header
 from std_srvs.srv import Trigger
 
 from tyre_ros.core.conventions import wrench_fz
@@ -64,7 +64,13 @@ from tyre_ros.node.diagnostics import (
     status_name,
     wheel_status,
 )
-from tyre_ros.node.messages import PatchEncoder, WrenchStampedEncoder, float64_value
+from tyre_ros.node.messages import (
+    PATCH_VALUES_TYPE,
+    PatchEncoder,
+    PatchValuesEncoder,
+    WrenchStampedEncoder,
+    float64_value,
+)
 from tyre_ros.node.input_options import apply_timeouts, input_qos
 from tyre_ros.node.main import params_files
 
@@ -131,7 +137,10 @@ class TyreNode(Node):
         apply_timeouts(values, self._sync, None)  # the per-input timeout.* settings
         self._dynamics = WheelDynamics(self._wheels, str(values['dynamics']),
                                        float(values['input_timeout']))
-        self._patch_every: int = int(values['patch_decimation'])
+        #: <wheel>/patch (DiagnosticArray of strings) and/or <wheel>/patch_values (numbers)
+        self._patch_strings = bool(values['patch.strings'])
+        self._patch_numeric = bool(values['patch.numeric'])
+        self._patch_every: int = self._patch_period(values)
         self._counters = {w: WheelCounters() for w in self._wheels}
         self._patch_count = dict.fromkeys(self._wheels, 0)
         #: patches decided but not yet published (see ``_flush_patches``)
@@ -155,6 +164,8 @@ class TyreNode(Node):
         self._patch_pub: dict[str, Publisher] = {}
         self._wrench_enc: dict[str, WrenchStampedEncoder] = {}
         self._patch_enc: dict[str, PatchEncoder] = {}
+        self._patch_values_pub: dict[str, Publisher] = {}
+        self._patch_values_enc: dict[str, PatchValuesEncoder] = {}
         self._subscriptions_by_input: dict[tuple[str, str], Any] = {}
         self._topic_names: dict[Any, str] = {}
         for wheel in self._wheels:
@@ -162,9 +173,15 @@ class TyreNode(Node):
             self._wrench_pub[wheel] = self.create_publisher(
                 WrenchStamped, f'{wheel}/wrench', own_qos(OUTPUT_QOS),
                 qos_overriding_options=QOS_OVERRIDES)
-            self._patch_pub[wheel] = self.create_publisher(
-                DiagnosticArray, f'{wheel}/patch', own_qos(OUTPUT_QOS),
-                qos_overriding_options=QOS_OVERRIDES)
+            if self._patch_strings:
+                self._patch_pub[wheel] = self.create_publisher(
+                    DiagnosticArray, f'{wheel}/patch', own_qos(OUTPUT_QOS),
+                    qos_overriding_options=QOS_OVERRIDES)
+            if self._patch_numeric:
+                self._patch_values_pub[wheel] = self.create_publisher(
+                    Float64MultiArray, f'{wheel}/patch_values', own_qos(OUTPUT_QOS),
+                    qos_overriding_options=QOS_OVERRIDES)
+                self._patch_values_enc[wheel] = PatchValuesEncoder()
             self._wrench_enc[wheel] = WrenchStampedEncoder(frame)
             self._patch_enc[wheel] = PatchEncoder(
                 f'{self.get_name()}: {wheel} patch', wheel, frame)
@@ -177,8 +194,8 @@ class TyreNode(Node):
         self._reset_pub = self.create_publisher(Header, '~/dynamics_reset', OUTPUT_QOS)
         self._reset_srv = self.create_service(Trigger, '~/reset_dynamics',
                                               self._on_reset_dynamics)
-        for pub in [*self._wrench_pub.values(), *self._patch_pub.values(), self._diag_pub,
-                    self._reset_pub]:
+        for pub in [*self._wrench_pub.values(), *self._patch_pub.values(),
+                    *self._patch_values_pub.values(), self._diag_pub, self._reset_pub]:
             self._topic_names[pub] = pub.topic_name
         if self._recorder is not None:
             self._recorder_topics()
@@ -355,14 +372,24 @@ class TyreNode(Node):
     def _flush_patches(self) -> None:
         """Encode and publish (and record) every pending patch, in the order decided."""
         pending, self._pending_patches = self._pending_patches, []
+        strings, numeric = self._patch_strings, self._patch_numeric
         for wheel, t_ns, columns, index, kind in pending:
-            try:
-                raw = self._patch_enc[wheel].encode(t_ns, columns, index, kind)
-            except Exception as exc:  # never lose the other patches (or the node) over one
-                self.get_logger().error(f'{wheel}/patch not encoded: {exc}',
-                                        throttle_duration_sec=5.0)
-                continue
-            self._publish_raw(self._patch_pub[wheel], raw, t_ns)
+            if strings:
+                try:
+                    raw = self._patch_enc[wheel].encode(t_ns, columns, index, kind)
+                except Exception as exc:  # never lose the other patches (or the node)
+                    self.get_logger().error(f'{wheel}/patch not encoded: {exc}',
+                                            throttle_duration_sec=5.0)
+                else:
+                    self._publish_raw(self._patch_pub[wheel], raw, t_ns)
+            if numeric:
+                try:
+                    raw = self._patch_values_enc[wheel].encode(t_ns, columns, index)
+                except Exception as exc:
+                    self.get_logger().error(f'{wheel}/patch_values not encoded: {exc}',
+                                            throttle_duration_sec=5.0)
+                else:
+                    self._publish_raw(self._patch_values_pub[wheel], raw, t_ns)
 
     def _publish_raw(self, publisher: Publisher, raw: bytes, t_ns: int) -> None:
         """The single exit point of every published message: CDR bytes, published and (when
@@ -494,7 +521,7 @@ class TyreNode(Node):
         if any(n == 'input_timeout' or n.startswith('timeout.') for n in changed):
             apply_timeouts(values, self._sync, self._vehicle)
         if 'patch_decimation' in changed:
-            self._patch_every = int(values['patch_decimation'])
+            self._patch_every = self._patch_period(values)
         if 'frame_id_template' in changed:
             for wheel in self._wheels:
                 frame = self._frame_id(wheel)
@@ -529,6 +556,13 @@ class TyreNode(Node):
         """The input-alignment state machine."""
         return self._sync
 
+    def _patch_period(self, values: Mapping[str, Any]) -> int:
+        """Every how many computations a wheel's patch goes out (0: never, also when
+        neither ``patch.strings`` nor ``patch.numeric`` is on)."""
+        if not (self._patch_strings or self._patch_numeric):
+            return 0
+        return int(values['patch_decimation'])
+
     def _frame_id(self, wheel: str) -> str:
         return str(self._values['frame_id_template']).format(wheel=wheel)
 
@@ -545,6 +579,8 @@ class TyreNode(Node):
         for pub in self._wrench_pub.values():
             recorder.add_topic(pub.topic_name, 'geometry_msgs/msg/WrenchStamped',
                                pub.qos_profile)
+        for pub in self._patch_values_pub.values():
+            recorder.add_topic(pub.topic_name, PATCH_VALUES_TYPE, pub.qos_profile)
         for pub in [*self._patch_pub.values(), self._diag_pub]:
             recorder.add_topic(pub.topic_name, 'diagnostic_msgs/msg/DiagnosticArray',
                                pub.qos_profile)
