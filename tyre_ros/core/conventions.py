@@ -64,6 +64,35 @@ CAMBER_LIMIT: Final[float] = 0.5 * math.pi
 #: The largest inflation pressure a model accepts, Pa (Magic Formula files with NOMPRES).
 PRESSURE_MAX: Final[float] = 1.0e8
 
+#: Plausible ranges of the wheel inputs, inclusive, with their units: (low, high, unit). A
+#: model accepts far more (the domain above), but no tyre on a vehicle sees a value outside
+#: these; the tools warn about a mapped series that leaves them (``--map`` naming the wrong
+#: field, e.g. a wheel spin in rad/s taken as the slip ratio). Non-finite values are not
+#: judged here (they are invalid samples with their own status).
+PLAUSIBLE_RANGES: Final[dict[str, tuple[float, float, str]]] = {
+    'speed': (-150.0, 150.0, 'm/s'),
+    'slip': (-5.0, 5.0, '-'),
+    'alpha': (-0.5 * math.pi, 0.5 * math.pi, 'rad'),
+    'fz': (0.0, 1.0e5, 'N'),
+    'camber': (-0.5 * math.pi, 0.5 * math.pi, 'rad'),
+}
+
+
+def implausible(name: str, values: npt.ArrayLike) -> tuple[int, int, float, float] | None:
+    """``(outside, finite, min, max)`` of the finite ``values`` of input ``name`` when some
+    are outside ``PLAUSIBLE_RANGES[name]``; None when all are inside (or ``name`` has no
+    range)."""
+    bounds = PLAUSIBLE_RANGES.get(name)
+    if bounds is None:
+        return None
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = v[np.isfinite(v)]
+    outside = int(np.count_nonzero((v < bounds[0]) | (v > bounds[1])))
+    if not outside:
+        return None
+    return outside, int(v.size), float(v.min()), float(v.max())
+
+
 SIGN_CONVENTION_TEXT: Final[str] = (
     'Units and signs (ISO 8855 / TYDEX-W contact frame, x forward, y left, z up; SI units):\n'
     '  vx     wheel-centre longitudinal speed [m/s]\n'

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +20,7 @@ import numpy.typing as npt
 from tyre_ros.bag import Bag, FieldExtractor
 from tyre_ros.bag.errors import BagError
 from tyre_ros.bag.vehicle_msgs import JOINT_STATE, decode_joint_state
+from tyre_ros.core.conventions import PLAUSIBLE_RANGES, implausible
 from tyre_ros.core.sync import ALL_INPUTS, REQUIRED_INPUTS
 
 FLOAT64 = 'std_msgs/msg/Float64'
@@ -39,6 +40,7 @@ class Source:
     field: str = 'data'
     constant: float | None = None
     scale: float = 1.0
+    mapped: bool = False  #: given by ``--map`` (not a tyre_node topic found in the bag)
 
     def describe(self) -> str:
         if self.constant is not None:
@@ -124,7 +126,7 @@ def resolve(bag: Bag, maps: Sequence[str] = (), wheels: Sequence[str] | None = N
             mapped.sort(key=lambda p: p[0] is None)  # a per-wheel map wins over a global one
             if mapped:
                 _, _, topic, path, constant, scale = mapped[0]
-                source = Source(wheel, name, topic, path, constant, scale)
+                source = Source(wheel, name, topic, path, constant, scale, mapped=True)
             else:
                 topic = f'{namespace}/{wheel}/{name}'
                 if topic not in bag.topics:
@@ -139,6 +141,27 @@ def resolve(bag: Bag, maps: Sequence[str] = (), wheels: Sequence[str] | None = N
                 _check_field(bag, source)
             sources.append(source)
     return Layout(namespace, chosen, tuple(sources))
+
+
+def plausibility_warnings(layout: Layout,
+                          series: Mapping[tuple[str, str], npt.ArrayLike]) -> list[str]:
+    """One warning per ``--map``ped input whose values (``series[(wheel, input)]``, as
+    scaled) leave the input's plausible range (``core.conventions.PLAUSIBLE_RANGES``),
+    naming the topic and field, the range and what the values were."""
+    out = []
+    for source in layout.sources:
+        values = series.get((source.wheel, source.name))
+        if not source.mapped or values is None:
+            continue
+        found = implausible(source.name, values)
+        if found is None:
+            continue
+        outside, finite, lo, hi = found
+        low, high, unit = PLAUSIBLE_RANGES[source.name]
+        out.append(f'--map {source.describe()}: {outside} of {finite} values outside the '
+                   f'plausible {source.name} range [{low:g}, {high:g}] {unit} (min {lo:g}, '
+                   f'max {hi:g}); is this the right topic, field and scale?')
+    return out
 
 
 def _check_field(bag: Bag, source: Source) -> None:

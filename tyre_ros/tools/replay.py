@@ -19,7 +19,7 @@ from tyre_ros.core.sync import POLICIES
 from tyre_ros.replay.compare import compare_with_recorded
 from tyre_ros.replay.engine import Replay, run_replay
 from tyre_ros.replay.fast_output import parse_patches, write_bag
-from tyre_ros.replay.inputs import resolve
+from tyre_ros.replay.inputs import plausibility_warnings, resolve
 from tyre_ros.replay.output import write_csv
 from tyre_ros.replay.vehicle import (
     add_vehicle_options,
@@ -35,7 +35,10 @@ EPILOG = '''\
 Inputs: by default the tyre_node topics <ns>/<wheel>/{speed,slip,alpha,fz[,camber]}
 (std_msgs/Float64) found in the bag. Bags from other stacks: --map NAME=TOPIC[:field.path]
 takes any numeric field of any message (speed=/odom:twist.twist.linear.x), --map NAME=NUMBER
-fixes one (fz=4000); NAME may be prefixed by a wheel (fl.fz=4200); --wheels names them.
+fixes one (fz=4000); NAME may be prefixed by a wheel (fl.fz=4200); --wheels names them
+(without either, the one wheel is named 'wheel'). A mapped series outside the input's
+plausible range (|slip| > 5, |alpha| > pi/2, |speed| > 150 m/s, fz < 0 or > 1e5 N,
+|camber| > pi/2) is warned about, naming the topic and field.
 A JointState element by joint name, scaled: speed=/joint_states:velocity[fl_wheel_joint]*0.31.
 
 Vehicle bags (nav_msgs/Odometry + sensor_msgs/JointState [+ sensor_msgs/Imu], or a
@@ -68,7 +71,10 @@ def register(sub: Any) -> None:
     parser.set_defaults(model=None)
     parser.add_argument('--map', dest='maps', action='append', default=[],
                         metavar='NAME=SOURCE', help='input source (repeatable), see below')
-    parser.add_argument('--wheels', nargs='+', help='wheel names (default: from the bag)')
+    parser.add_argument('--wheels', nargs='+',
+                        help='wheel names (default: from the bag, else the WHEEL. prefixes of '
+                             "--map; --map without prefixes and without --wheels: one wheel "
+                             "named 'wheel', outputs <ns>/wheel/wrench)")
     parser.add_argument('--namespace', help='topic prefix of the wheel topics (default: the '
                                             'one with most wheel inputs)')
     parser.add_argument('--publish-on', choices=POLICIES,
@@ -144,6 +150,10 @@ def run_one(args: argparse.Namespace) -> int:
             replay = run_replay(bag, layout, overrides=overrides,
                                 use_recorded=not args.ignore_recorded_params,
                                 exact=not args.fast, progress=progress)
+            for warning in plausibility_warnings(layout, {
+                    (w, n): v for w, data in replay.wheels.items()
+                    for n, v in data.inputs.items()}):
+                print(f'tyre-ros replay: warning: {warning}', file=sys.stderr)
         progress.done()
         if report_skips(bag, 'replay', args.strict):
             return 1  # --strict: part of the bag was unreadable; nothing written
