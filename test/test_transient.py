@@ -448,6 +448,32 @@ def test_brush_sigma_at_zero_slip_closed_form(fz: float, cx: float, cy: float) -
     assert ky == pytest.approx(2.0 * cpy * a * a, rel=1e-12)
 
 
+@pytest.mark.parametrize('s, ta', [(0.0, 7.7e-309), (1e-307, 1e-307), (-3e-320, 0.0),
+                                   (1e-200, -1e-200)])
+def test_brush_sigma_at_subnormal_slips_is_the_zero_slip_limit(s: float, ta: float) -> None:
+    """A state decaying to 0 passes through subnormal slips, where 1/|slip| overflows: the
+    slopes are the zero-slip closed form there, not NaN (which would hold the state)."""
+    a = _a(P, FZ)
+    cpy = P.cpy0 + P.cpy_load_gradient * (FZ - P.cpy_reference_load)
+    kx, ky, _ = brush_slip_stiffness(P, 20.0, s, ta, FZ) or (math.nan, math.nan, 0.0)
+    assert kx == pytest.approx(2.0 * P.cpx * a * a, rel=1e-12)
+    assert ky == pytest.approx(2.0 * cpy * a * a, rel=1e-12)
+
+
+def test_brush_state_decaying_to_zero_never_sticks(brush: TyreModel) -> None:
+    """After a steering step back to exactly 0, tan alpha' decays through the subnormals to 0
+    (about 25 s at 20 m/s): every step updates, and a new step of alpha is followed."""
+    state = TransientState.steady([0.0], [0.05])
+    for _ in range(15000):
+        result, state = step_transient(brush, state, dt=[2e-3], vx=[20.0], slip=[0.0],
+                                       alpha=[0.0], fz=[FZ])
+        assert result.transient_status[0] == TransientStatus.UPDATED
+    assert abs(state.tan_alpha[0]) < 1e-300
+    result, state = step_transient(brush, state, dt=[2e-3], vx=[20.0], slip=[0.0],
+                                   alpha=[0.1], fz=[FZ])
+    assert result.transient_status[0] == TransientStatus.UPDATED and state.tan_alpha[0] > 1e-3
+
+
 def test_brush_sigma_falls_with_saturation_and_grows_with_load() -> None:
     model = TyreModel('brush', P)
     a = _a(P, FZ)

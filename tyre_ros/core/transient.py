@@ -260,6 +260,9 @@ def brush_slip_stiffness(p: BrushParams, vx: float, s: float, ta: float,
 #: (vx, kappa', tan alpha', fz) -> (kx, ky, a); all NaN where the brush cannot be evaluated
 StiffnessFn = Callable[[float, float, float, float], tuple[float, float, float]]
 _INVALID_K: Final = (math.nan, math.nan, math.nan)
+#: |slip| (and |(Cpx s, Cpy tan alpha)|) at or below which the brush slopes take their
+#: zero-slip limits (see ``_brush_stiffness``)
+_TINY_SLIP: Final = 1e-150
 
 
 def _brush_stiffness(p: BrushParams) -> StiffnessFn:
@@ -275,6 +278,10 @@ def _brush_stiffness(p: BrushParams) -> StiffnessFn:
     hypot, sqrt = math.hypot, math.sqrt
 
     invalid = _INVALID_K
+    # below this |slip| the origin's limits are used: the direction derivatives (~1/n) would
+    # overflow for subnormal slips (a state decaying to 0 gets there) and give NaN, while the
+    # terms they multiply vanish; the limit is then exact to ~1e-150 relative
+    tiny = _TINY_SLIP
 
     def stiffness(vx: float, s: float, ta: float, fz: float) -> tuple[float, float, float]:
         if fz <= 0.0:
@@ -289,7 +296,7 @@ def _brush_stiffness(p: BrushParams) -> StiffnessFn:
         a2 = dz * (2.0 * r0 - dz)
         # sliding direction (cb, sb) = (s, ta)/n; partial derivatives _s: d/ds, _t: d/dta
         n = hypot(s, ta)
-        if n > 0.0:
+        if n > tiny:
             inv_n = 1.0 / n
             cb, sb = s * inv_n, ta * inv_n
             dcb_s, dcb_t, dsb_t = sb * sb * inv_n, -cb * sb * inv_n, cb * cb * inv_n
@@ -299,7 +306,7 @@ def _brush_stiffness(p: BrushParams) -> StiffnessFn:
         # adhesion direction (ct, st) = (Cpx s, Cpy ta)/T
         gx, gy = cpx * s, cpy * ta
         th = hypot(gx, gy)
-        if th > 0.0:
+        if th > tiny:
             inv_th = 1.0 / th
             ct, st = gx * inv_th, gy * inv_th
             cst = ct * st * inv_th
