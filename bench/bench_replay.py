@@ -1,95 +1,134 @@
-"""Replay throughput: wheel samples per second through ``tyre-ros replay``'s engine for a
-recording of 1e6 wheel samples (4 wheels x 250k ticks, 4e6 Float64 input messages), beside
-decoding the same bag message by message with mcap-ros2-support. ``--dynamics`` also
-replays it with ``dynamics: relaxation`` (``tyre-ros replay --dynamics relaxation``: one
-``step_transient`` call per node computation, in order, as the node made them).
+"""Replay throughput: wheel samples per second through ``tyre-ros replay``'s engine and
+output for recordings of N wheel samples (4 wheels x N/4 ticks, 4 N Float64 input
+messages), beside decoding the same bag message by message with mcap-ros2-support (the
+reference ratio). Each run is a fresh process, so its peak RSS is its own.
 
-    python bench/bench_replay.py [--samples 1000000] [--dynamics]
+Runs: exact (the node's scalar path) with every patch, exact without patches
+(``--patches none``: bag -> bag of wrenches), ``--fast`` (numpy path) with every patch;
+``--dynamics`` adds ``dynamics: relaxation`` (sequential, call by call, with every patch).
+
+    python bench/bench_replay.py [--samples 1000000 [10000000 ...]] [--dynamics]
 """
 
 from __future__ import annotations
 
 import argparse
-import itertools
-import struct
+import multiprocessing
+import resource
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from tyre_ros.bag import BagWriter, open_bag
 from tyre_ros.replay.engine import run_replay
+from tyre_ros.replay.fast_output import write_bag
 from tyre_ros.replay.inputs import resolve
-from tyre_ros.replay.output import write_bag
 
 WHEELS = ('fl', 'fr', 'rl', 'rr')
 INPUTS = ('speed', 'slip', 'alpha', 'fz')
 
 
 def make_recording(path: Path, samples: int) -> float:
+    """4 wheels x 4 Float64 inputs a tick at 500 Hz, written in bulk (``write_many``)."""
     ticks = samples // len(WHEELS)
     rng = np.random.default_rng(0)
     values = {'speed': rng.uniform(5, 30, ticks), 'slip': rng.uniform(-0.3, 0.2, ticks),
               'alpha': rng.uniform(-0.1, 0.1, ticks), 'fz': rng.uniform(2000, 6000, ticks)}
     t0 = time.perf_counter()
-    with BagWriter(path, max_queue_bytes=1 << 30) as writer:
-        for w, n in itertools.product(WHEELS, INPUTS):
-            writer.add_topic(f'/veh/{w}/{n}', 'std_msgs/msg/Float64')
-        header = b'\x00\x01\x00\x00'
-        for i in range(ticks):
-            t = 1_700_000_000_000_000_000 + i * 2_000_000
-            k = 0
-            for w in WHEELS:
-                for n in INPUTS:
-                    writer.write(f'/veh/{w}/{n}', header + struct.pack('<d', values[n][i]),
-                                 t + k)
-                    k += 1
-    assert writer.dropped == 0
+    topics = [f'/veh/{w}/{n}' for w in WHEELS for n in INPUTS]
+    per_tick = len(topics)
+    with BagWriter(path) as writer:
+        for topic in topics:
+            writer.add_topic(topic, 'std_msgs/msg/Float64')
+        block = 65536
+        for lo in range(0, ticks, block):
+            hi = min(ticks, lo + block)
+            n = hi - lo
+            cdr = np.zeros((n, per_tick, 12), dtype=np.uint8)
+            cdr[:, :, 1] = 1                                   # CDR little endian
+            for k, (_, name) in enumerate((w, m) for w in WHEELS for m in INPUTS):
+                cdr[:, k, 4:] = np.ascontiguousarray(values[name][lo:hi]).view(np.uint8) \
+                    .reshape(n, 8)
+            raw = cdr.tobytes()
+            datas = [raw[i:i + 12] for i in range(0, len(raw), 12)]
+            t = (1_700_000_000_000_000_000 + np.arange(lo, hi, dtype=np.int64)[:, None]
+                 * 2_000_000 + np.arange(per_tick)[None, :]).reshape(-1)
+            which = np.tile(np.arange(per_tick), n)
+            writer.write_many(topics, which, datas, t)
     return time.perf_counter() - t0
+
+
+def _run(rec: str, out: str, exact: bool, dynamics: str, patches: int | None,
+         queue: Any) -> None:
+    t0 = time.perf_counter()
+    with open_bag(rec) as bag:
+        replay = run_replay(bag, resolve(bag), exact=exact, overrides={'dynamics': dynamics})
+    t1 = time.perf_counter()
+    counts = write_bag(replay, out, patches=patches)
+    t2 = time.perf_counter()
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # MiB (Linux: KiB)
+    queue.put((replay.samples, t1 - t0, t2 - t0, rss, sum(counts.values())))
+
+
+def run_in_child(*args: Any) -> tuple[int, float, float, float, int]:
+    context = multiprocessing.get_context('fork')
+    queue = context.Queue()
+    proc = context.Process(target=_run, args=(*args, queue))
+    proc.start()
+    result = queue.get()
+    proc.join()
+    return result  # type: ignore[no-any-return]
+
+
+def decode_rate(rec: Path, limit: int) -> float:
+    from mcap_ros2.reader import read_ros2_messages
+    mcap = next(rec.glob('*.mcap'))
+    t0 = time.perf_counter()
+    n = 0
+    for msg in read_ros2_messages(str(mcap)):
+        _ = msg.ros_msg.data
+        n += 1
+        if n >= limit:
+            break
+    return n / (time.perf_counter() - t0)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument('--samples', type=int, default=1_000_000)
+    parser.add_argument('--samples', type=int, nargs='+', default=[1_000_000])
     parser.add_argument('--decode-sample', type=int, default=200_000,
                         help='messages decoded with mcap-ros2-support (rate extrapolated)')
     parser.add_argument('--dynamics', action='store_true',
                         help='also replay with dynamics: relaxation')
+    parser.add_argument('--only', choices=('wrenches', 'patches', 'fast'),
+                        help='only this run (the longer recordings)')
     args = parser.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        rec = Path(tmp) / 'rec'
-        write_s = make_recording(rec, args.samples)
-        print(f'recording: {args.samples} wheel samples = {args.samples * 4} messages, '
-              f'written in {write_s:.1f} s')
-        runs = [(True, 'steady'), (False, 'steady')]
-        if args.dynamics:
-            runs.append((True, 'relaxation'))
-        for exact, dynamics in runs:
-            t0 = time.perf_counter()
-            with open_bag(rec) as bag:
-                replay = run_replay(bag, resolve(bag), exact=exact,
-                                    overrides={'dynamics': dynamics})
-            t1 = time.perf_counter()
-            write_bag(replay, Path(tmp) / f'out{int(exact)}{dynamics}')
-            t2 = time.perf_counter()
-            label = ('--dynamics relaxation' if dynamics == 'relaxation' else
-                     'exact (scalar path)' if exact else '--fast (numpy path)')
-            print(f'replay {label:22s}: {replay.samples / (t1 - t0):10,.0f} samples/s '
-                  f'aligned+evaluated ({t1 - t0:.1f} s); with output bag '
-                  f'{replay.samples / (t2 - t0):10,.0f} samples/s ({t2 - t0:.1f} s)')
-        from mcap_ros2.reader import read_ros2_messages
-        mcap = next(rec.glob('*.mcap'))
-        t0 = time.perf_counter()
-        n = 0
-        for msg in read_ros2_messages(str(mcap)):
-            _ = msg.ros_msg.data
-            n += 1
-            if n >= args.decode_sample:
-                break
-        dt = time.perf_counter() - t0
-        print(f'mcap-ros2-support decode    : {n / dt:10,.0f} messages/s = '
-              f'{n / dt / 4:10,.0f} wheel samples/s (4 messages each; first {n} messages)')
+    for samples in args.samples:
+        with tempfile.TemporaryDirectory() as tmp:
+            rec = Path(tmp) / 'rec'
+            write_s = make_recording(rec, samples)
+            print(f'recording: {samples:,} wheel samples = {samples * 4:,} messages, '
+                  f'written in {write_s:.1f} s')
+            runs = [('wrenches', 'exact, --patches none', True, 'steady', 0),
+                    ('patches', 'exact, every patch', True, 'steady', None),
+                    ('fast', '--fast, every patch', False, 'steady', None)]
+            if args.dynamics:
+                runs.append(('dynamics', 'relaxation, every patch', True, 'relaxation', None))
+            for key, label, exact, dynamics, patches in runs:
+                if args.only and key != args.only:
+                    continue
+                n, t_eval, t_all, rss, written = run_in_child(
+                    str(rec), str(Path(tmp) / f'out_{key}'), exact, dynamics, patches)
+                print(f'  replay {label:24s}: {n / t_eval:10,.0f} samples/s read+aligned+'
+                      f'evaluated ({t_eval:.1f} s); bag->bag {n / t_all:10,.0f} samples/s '
+                      f'({t_all:.1f} s, {written:,} messages); peak RSS {rss:,.0f} MiB')
+            rate = decode_rate(rec, args.decode_sample)
+            print(f'  mcap-ros2-support decode      : {rate:10,.0f} messages/s = '
+                  f'{rate / 4:10,.0f} wheel samples/s (4 messages each; first '
+                  f'{args.decode_sample:,} messages)')
 
 
 if __name__ == '__main__':

@@ -35,7 +35,10 @@ _PADS = (b'', b'\x00', b'\x00\x00', b'\x00\x00\x00')
 def _texts(key: str, column: Any, index: npt.NDArray[np.intp]) -> list[str]:
     """``PatchEncoder``'s ``format_value`` of ``column`` at ``index``, for every index."""
     if hasattr(column, 'tolist'):
-        values = np.asarray(column)[index].tolist()
+        array = np.asarray(column)
+        values = array[index].tolist()
+        if key != 'regime' and array.dtype.kind == 'f':
+            return list(map(float.__repr__, values))     # every element a Python float
     else:
         values = [column[int(i)] for i in index]
     if key == 'regime':
