@@ -123,6 +123,11 @@ def test_first_computation_starts_from_steady(make_rig: Callable[[str], Rig]) ->
     assert float(patch['sigma_y']) > 0.0 and float(patch['sigma_x']) > 0.0
     d = rig.diagnostics()
     assert d['dynamics'] == 'relaxation' and d['dynamics starts from steady'] == '1'
+    # /diagnostics carries the transient slips and the sigmas of the last computation
+    assert float(d['slip transient']) == B['slip']
+    assert float(d['alpha transient [rad]']) == float(patch['alpha_transient'])
+    assert float(d['sigma_x [m]']) == float(patch['sigma_x'])
+    assert float(d['sigma_y [m]']) == float(patch['sigma_y'])
 
 
 def test_a_step_lags_as_the_closed_form_over_the_recorded_dt(
@@ -206,6 +211,14 @@ def test_live_switch_starts_from_steady_and_bad_values_are_rejected(
     assert result.successful
     rig.send(B, T0 + 14 * MS)
     assert force(rig.wrenches()[-1]) == steady_force(rig.steady(B))
+    # relaxation -> steady -> relaxation: the old (lagging) state is not resumed, the wheel
+    # starts again from the steady state of its inputs
+    (result,) = rig.node.set_parameters([Parameter('dynamics', value='relaxation')])
+    assert result.successful
+    rig.send(A, T0 + 16 * MS)
+    assert close(force(rig.wrenches()[-1]), steady_force(rig.steady(A)))
+    assert float(rig.patches()[-1]['slip_transient']) == A['slip']
+    assert rig.diagnostics()['dynamics starts from steady'] == '2'
 
 
 def test_reset_dynamics_service(make_rig: Callable[[str], Rig]) -> None:
