@@ -31,7 +31,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tyre_ros.core import BrushParams, Regime, Status, evaluate_brush, status_text
+from tyre_ros.core import BRUSH_SCHEMA, BrushParams, Regime, Status, evaluate_brush, status_text
 from tyre_ros.core.conventions import (
     ALPHA_LIMIT,
     CAMBER_LIMIT,
@@ -43,6 +43,7 @@ from tyre_ros.core.conventions import (
 )
 from tyre_ros.core.magic_formula import OUTPUT_FIELDS, MFResult, evaluate_mf, undefined_outputs
 from tyre_ros.core.models import TyreModel
+from tyre_ros.core.params import ParamSpec
 from tyre_ros.core.tir import TirTyre, load_tir, parse_tir
 
 REPO = Path(__file__).resolve().parents[1]
@@ -174,6 +175,27 @@ def _check_brush(params: BrushParams, rows: list[tuple[float, ...]], every: int 
 @given(st.lists(row, min_size=1, max_size=24), st.sampled_from(range(len(BRUSH_PARAMS))))
 def test_brush_hostile_batches(rows: list[tuple[float, ...]], which: int) -> None:
     _check_brush(BRUSH_PARAMS[which], rows)
+
+
+def _schema_value(spec: ParamSpec) -> st.SearchStrategy[float]:
+    """Any value the schema accepts, its ends (when included) and powers of ten."""
+    lo, hi = spec.minimum, spec.maximum
+    ends = [v for v, inc in ((lo, spec.min_inclusive), (hi, spec.max_inclusive)) if inc]
+    near = [math.nextafter(lo, hi), math.nextafter(hi, lo), spec.default]
+    inside = st.floats(lo, hi, exclude_min=not spec.min_inclusive,
+                       exclude_max=not spec.max_inclusive)
+    return st.sampled_from(ends + near) | inside
+
+
+schema_params = st.fixed_dictionaries({spec.name: _schema_value(spec) for spec in BRUSH_SCHEMA})
+
+
+@FUZZ
+@given(st.lists(row, min_size=1, max_size=12), schema_params)
+def test_brush_hostile_batches_any_schema_parameters(rows: list[tuple[float, ...]],
+                                                     values: dict[str, float]) -> None:
+    """Any parameter set the schema accepts (its extremes included)."""
+    _check_brush(BrushParams(**values), rows)
 
 
 @pytest.mark.parametrize('which', range(len(BRUSH_PARAMS)))

@@ -208,7 +208,10 @@ def _scalar(p: BrushParams, vx: float, s: float, alpha: float, fz: float) -> tup
         return _invalid(_input_status(vx, s, alpha, fz))
     fzl = fz if fz > 0.0 else 0.0  # an airborne wheel carries no load
     ta = math.tan(alpha)
-    vs_norm = math.hypot(s, ta)
+    # the norms as the vector path computes them (sqrt of the sum of squares, not hypot):
+    # the quantities the status depends on (mu, Cpy, deflection) are then the same numbers
+    # in both paths, up to the ulps of libm's tan against numpy's
+    vs_norm = math.sqrt(s * s + ta * ta)
     vs = abs(vx) * vs_norm
     if vs_norm > 0.0:
         cos_b, sin_b = s / vs_norm, ta / vs_norm
@@ -219,14 +222,16 @@ def _scalar(p: BrushParams, vx: float, s: float, alpha: float, fz: float) -> tup
     cpy = p.cpy0 + p.cpy_load_gradient * (fzl - p.cpy_reference_load)
     gx = p.cpx * s
     gy = cpy * ta
-    th_norm = math.hypot(gx, gy)
+    th_norm = math.sqrt(gx * gx + gy * gy)
     if th_norm > 0.0:
         cos_t, sin_t = gx / th_norm, gy / th_norm
     else:
         cos_t, sin_t = 1.0, 0.0
     theta = math.atan2(gy, gx)
-    mu_adh = math.hypot(p.mu_x0 * cos_t, p.mu_y0 * sin_t) + dmu
-    mu_sl = math.hypot(p.mu_x0 * cos_b, p.mu_y0 * sin_b) / (1.0 + p.mu_speed_decay * vs) + dmu
+    cx_, cy_ = p.mu_x0 * cos_t, p.mu_y0 * sin_t
+    mu_adh = math.sqrt(cx_ * cx_ + cy_ * cy_) + dmu
+    cx_, cy_ = p.mu_x0 * cos_b, p.mu_y0 * sin_b
+    mu_sl = math.sqrt(cx_ * cx_ + cy_ * cy_) / (1.0 + p.mu_speed_decay * vs) + dmu
     if fz <= 0.0:
         if not math.isfinite(mu_adh + mu_sl + vs + cpy + theta + beta):  # the last guard
             return _invalid(Status.NON_FINITE_RESULT)
@@ -260,7 +265,7 @@ def _scalar(p: BrushParams, vx: float, s: float, alpha: float, fz: float) -> tup
     fy = -(cpy * k_adh * sy + f_sl * sin_b)
     mz = -(cpy * a2 * a * one_m * one_m * (1.0 + 2.0 * xi) / 6.0 * sy
            - 0.1875 * mu_sl * fz * a * (one_m * one_p) ** 2 * sin_b)
-    used = math.hypot(fx, fy) / fz
+    used = math.sqrt(fx * fx + fy * fy) / fz
     xt = xi * a
     frac = 0.5 * one_m
     # the last guard: every output finite (a sum of finite outputs cannot overflow here)
