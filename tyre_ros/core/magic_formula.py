@@ -890,10 +890,11 @@ def _chunk_np(core: Core, lim: dict[str, float], guard: _Guard, arrays: list[Num
     # exact test below then finds nothing)
     dot, mask = np.dot, guard.mask
     check = 0.0
-    for i, r in enumerate(res):
-        out[i] = r
-        if mask[i]:
-            check += dot(r, r)
+    with np.errstate(over='ignore', invalid='ignore'):
+        for i, r in enumerate(res):
+            out[i] = r
+            if mask[i]:
+                check += dot(r, r)
     if any_air:
         for i in _FORCE_IDX:
             out[i][airborne] = 0.0
