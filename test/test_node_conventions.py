@@ -231,6 +231,15 @@ def test_patch_values_equal_the_patch_strings(tmp_path: Path) -> None:
         recorded = [deserialize_message(bytes(m.data), Float64MultiArray)
                     for m in rec.messages([f'{ns}/fl/patch_values'])]
     assert [list(m.data) for m in values] == [list(m.data) for m in recorded[-len(values):]]
+    # the replay writes the patch_values the node recorded, byte for byte
+    from tyre_ros.cli import main
+    assert main(['replay', str(bag), '--out', str(tmp_path / 'replayed')]) == 0
+    topics = [f'{ns}/{w}/{kind}' for w in ('fl',) for kind in ('patch', 'patch_values')]
+    with open_bag(bag) as rec, open_bag(tmp_path / 'replayed') as out:
+        for topic in topics:
+            mine = [bytes(m.data) for m in out.messages([topic])]
+            theirs = [bytes(m.data) for m in rec.messages([topic])]
+            assert len(mine) >= 20 and mine == theirs, topic
 
 
 def test_patch_strings_off_removes_the_diagnostic_array(tmp_path: Path) -> None:

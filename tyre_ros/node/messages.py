@@ -21,7 +21,7 @@ from tyre_ros.bag.cdr_write import (
 from tyre_ros.core.conventions import regime_text
 
 __all__ = ['PATCH_VALUES_TYPE', 'PatchEncoder', 'PatchValuesEncoder', 'WrenchStampedEncoder',
-           'float64_value', 'format_value', 'patch_value_fields']
+           'float64_value', 'format_value', 'patch_value_fields', 'patch_values_prefix']
 
 #: ``<wheel>/patch_values``: the patch as numbers (``patch.numeric``)
 PATCH_VALUES_TYPE: Final[str] = 'std_msgs/msg/Float64MultiArray'
@@ -111,6 +111,12 @@ class PatchValuesEncoder:
             values.append(float(column.item(index) if hasattr(column, 'item')
                                 else column[index]))
         return prefix + packer.pack(*values)
+
+
+def patch_values_prefix(columns: Sequence[str]) -> bytes:
+    """The bytes of every ``<wheel>/patch_values`` with these patch columns before its
+    doubles (the replay appends the values of many samples to it)."""
+    return _multiarray_prefix(patch_value_fields(columns))[0]
 
 
 def _multiarray_prefix(fields: Sequence[str]) -> tuple[bytes, struct.Struct]:

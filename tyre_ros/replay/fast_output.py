@@ -23,6 +23,7 @@ import numpy.typing as npt
 from tyre_ros.bag import BagWriter
 from tyre_ros.bag.cdr_write import CDR_LE, SingleStatusEncoder, wrench_stamped_batch
 from tyre_ros.core.conventions import Status, regime_text
+from tyre_ros.node.messages import PATCH_VALUES_TYPE, patch_values_prefix
 
 WRENCH_TYPE = 'geometry_msgs/msg/WrenchStamped'
 PATCH_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
@@ -168,9 +169,15 @@ def write_bag(replay: Any, out: str | Path, *, node_name: str = 'tyre_node',
         for wheel, data in replay.wheels.items():
             wrench_topic = f'{ns}/{wheel}/wrench'
             patch_topic = f'{ns}/{wheel}/patch'
+            values_topic = f'{ns}/{wheel}/patch_values'  # patch.numeric (the node's setting)
             writer.add_topic(wrench_topic, WRENCH_TYPE)
-            if patches != 0:
+            present = [wrench_topic]
+            if patches != 0 and any(_patch_forms(g.values)[0] for g in replay.segments):
                 writer.add_topic(patch_topic, PATCH_TYPE)
+                present.append(patch_topic)
+            if patches != 0 and any(_patch_forms(g.values)[1] for g in replay.segments):
+                writer.add_topic(values_topic, PATCH_VALUES_TYPE)
+                present.append(values_topic)
             sources: list[tuple[int, npt.NDArray[np.int64], Callable[..., list[bytes]]]] = []
             patch_count = 0
             for idx, result in sorted(data.results, key=lambda r: int(r[0][0])):
@@ -189,9 +196,15 @@ def write_bag(replay: Any, out: str | Path, *, node_name: str = 'tyre_node',
                              for k, v in {**states, **result.patch_columns()}.items()}
                     count = patch_count + 1 + np.arange(t.size)
                     chosen = np.flatnonzero(count % every == 0)
-                    encoder = PatchBatchEncoder(f'{node_name}: {wheel} patch', wheel, frame)
-                    sources.append((1, t[chosen], _patch_encoder(encoder, t[chosen], patch,
-                                                                 chosen, segment.model.kind)))
+                    strings, numeric = _patch_forms(values)
+                    if strings:
+                        encoder = PatchBatchEncoder(f'{node_name}: {wheel} patch', wheel,
+                                                    frame)
+                        sources.append((1, t[chosen], _patch_encoder(
+                            encoder, t[chosen], patch, chosen, segment.model.kind)))
+                    if numeric:
+                        sources.append((2, t[chosen], _patch_values_encoder(t[chosen], patch,
+                                                                            chosen)))
                 patch_count += t.size
             if not sources:
                 continue
@@ -201,7 +214,8 @@ def write_bag(replay: Any, out: str | Path, *, node_name: str = 'tyre_node',
                                   for j, s in enumerate(sources)])
             local = np.concatenate([np.arange(s[1].size, dtype=np.int64) for s in sources])
             order = np.lexsort((np.arange(t_all.size), kind, t_all))
-            topics = (wrench_topic, patch_topic) if patches != 0 else (wrench_topic,)
+            topics = (wrench_topic, patch_topic, values_topic)  # by source kind 0, 1, 2
+            slot = np.asarray([present.index(t) if t in present else 0 for t in topics])
             for lo in range(0, order.size, window):
                 part = order[lo:lo + window]
                 raws: list[bytes] = [b''] * part.size
@@ -210,12 +224,30 @@ def write_bag(replay: Any, out: str | Path, *, node_name: str = 'tyre_node',
                     for k, raw in zip(at.tolist(), sources[j][2](local[part][at]),
                                       strict=True):
                         raws[k] = raw
-                writer.write_many(topics, kind[part], raws, t_all[part])
-            n_patch = int(kind.sum())
-            counts[wrench_topic] = counts.get(wrench_topic, 0) + t_all.size - n_patch
-            if n_patch:
-                counts[patch_topic] = counts.get(patch_topic, 0) + n_patch
+                writer.write_many(tuple(present), slot[kind[part]], raws, t_all[part])
+            for topic, n in zip(topics, np.bincount(kind, minlength=3).tolist(), strict=True):
+                if n or topic == wrench_topic:
+                    counts[topic] = counts.get(topic, 0) + n
     return counts
+
+
+def _patch_forms(values: Mapping[str, Any]) -> tuple[bool, bool]:
+    """(``<wheel>/patch``, ``<wheel>/patch_values``) of a segment's node settings."""
+    return bool(values.get('patch.strings', True)), bool(values.get('patch.numeric', False))
+
+
+def _patch_values_encoder(t: npt.NDArray[np.int64], patch: Mapping[str, Any],
+                          chosen: npt.NDArray[np.intp]) -> Callable[..., list[bytes]]:
+    """``PatchValuesEncoder.encode`` (the node's bytes) for many samples at once."""
+    prefix = patch_values_prefix(tuple(patch))
+
+    def encode(sel: npt.NDArray[np.int64]) -> list[bytes]:
+        rows = np.empty((sel.size, len(patch) + 1), dtype='<f8')
+        rows[:, 0] = t[sel] * 1e-9
+        for j, column in enumerate(patch.values()):
+            rows[:, j + 1] = np.asarray(column, dtype=np.float64)[chosen[sel]]
+        return [prefix + row.tobytes() for row in rows]
+    return encode
 
 
 def _wrench_encoder(t: npt.NDArray[np.int64], frame: str,
