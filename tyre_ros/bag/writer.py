@@ -440,17 +440,23 @@ class BagWriter:
     def write_many(self, topics: Sequence[str], which: Sequence[int],
                    datas: Sequence[bytes], log_times_ns: Sequence[int]) -> bool:
         """Write many serialized messages at once, in order: message ``k`` on topic
-        ``topics[which[k]]`` (the replay's bulk output). Waits for the queue first (after
+        ``topics[which[k]]`` (the replay's bulk output; topics no message goes to need not
+        have been added). Waits for the queue first (after
         ``write`` calls: ``flush``), then writes in the caller's thread; never drops. False
         if the recording has failed (counted in :attr:`lost`; ``close`` says why)."""
         if self._error is not None:
             self._lost_refused += len(datas)
             return False
         self._check_open()
-        for topic in topics:
-            if topic not in self._topics:
+        import numpy as np
+        used = set(np.unique(np.asarray(which, dtype=np.int64)).tolist())
+        for k, topic in enumerate(topics):   # only those a message goes to must exist
+            if k in used and topic not in self._topics:
                 raise BagError(f'unknown topic {topic!r}: call add_topic first',
                                source=str(self.file_path))
+        if used and (min(used) < 0 or max(used) >= len(topics)):
+            raise BagError(f'topic index out of range 0..{len(topics) - 1}',
+                           source=str(self.file_path))
         if self._queued_bytes:
             try:
                 self.flush(60.0)
