@@ -266,3 +266,37 @@ def test_patch_values_encoder_matches_rclpy() -> None:
                                           stride=4)]
     assert msg == ref
     assert len(raw) == len(serialize_message(ref))  # padding bytes aside, the same layout
+
+
+def test_vehicle_mode_names_and_qos_overrides_in_process() -> None:
+    import rclpy
+    from rclpy.context import Context
+
+    from tyre_ros.node.tyre_node import TyreNode
+    context = Context()
+    rclpy.init(context=context, args=[
+        'tyre_node', '--ros-args', '--params-file', str(PARAMS), '-p', 'inputs:=vehicle',
+        '-r', '__ns:=/car3',
+        '-p', 'qos_overrides./car3/odom.subscription.reliability:=reliable',
+        '-p', 'qos_overrides./car3/vehicle_wrench.publisher.durability:=transient_local'])
+    node = TyreNode(context=context)
+    try:
+        front = node._vehicle
+        assert front.subscriptions['odom'].qos_profile.reliability == \
+            ReliabilityPolicy.RELIABLE
+        assert front.subscriptions['joint_states'].qos_profile.reliability == \
+            ReliabilityPolicy.BEST_EFFORT  # the others keep qos.reliability
+        assert front.wrench_pub.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        out: list[bytes] = []
+        node._publish_raw = lambda pub, raw, t: out.append(bytes(raw))  # type: ignore
+        node._report.due_ns = 0
+        node._publish_diagnostics()
+        (msg,) = [deserialize_message(r, DiagnosticArray) for r in out]
+        names = {s.name: s.hardware_id for s in msg.status}
+        assert names == {**{f'/car3/tyre_node: {w}': f'/car3/tyre_node/{w}'
+                            for w in front.wheels},
+                         '/car3/tyre_node: vehicle inputs': '/car3/tyre_node/vehicle_inputs'}
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
