@@ -76,8 +76,11 @@ from tyre_ros.node.main import params_files
 
 NODE_NAME: Final[str] = 'tyre_node'
 DIAGNOSTICS_PERIOD: Final[float] = 1.0  #: s
-#: after start-up, how long discovery may take before the node looks for a namesake
+#: after start-up, how long discovery may take before the node first looks for a namesake;
+#: it looks again after twice as long each time, up to every ``DUPLICATE_CHECK_MAX``, so a
+#: namesake that is discovered late, or started later, is noticed too (warned about once)
 DUPLICATE_CHECK_DELAY: Final[float] = 1.5  #: s
+DUPLICATE_CHECK_MAX: Final[float] = 60.0  #: s
 #: Output QoS: reliable publishers serve reliable and best-effort subscribers alike.
 OUTPUT_QOS: Final[QoSProfile] = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                                            history=HistoryPolicy.KEEP_LAST)
@@ -432,14 +435,16 @@ class TyreNode(Node):
         self._publish_raw(self._diag_pub, serialize_message(msg), t_ns)
 
     def _check_duplicate_name(self) -> None:
-        """Once, ``DUPLICATE_CHECK_DELAY`` after start-up (discovery has had time): warn if
-        another node in the graph has this node's fully qualified name. Both would answer
+        """``DUPLICATE_CHECK_DELAY`` after start-up (discovery has had time), then at doubling
+        intervals up to ``DUPLICATE_CHECK_MAX``: warn (once) if another node in the graph
+        has this node's fully qualified name. Both would answer
         every input, and parameter services and /diagnostics could not tell them apart."""
-        timer, self._duplicate_timer = self._duplicate_timer, None
+        timer = self._duplicate_timer
         if timer is None:
             return
-        timer.cancel()
-        self.destroy_timer(timer)
+        period_ns = int(timer.timer_period_ns)
+        if period_ns < int(DUPLICATE_CHECK_MAX * 1e9):  # look again, half as often
+            timer.timer_period_ns = min(2 * period_ns, int(DUPLICATE_CHECK_MAX * 1e9))
         me = (self.get_name(), self.get_namespace())
         try:
             same = sum(1 for n in self.get_node_names_and_namespaces() if tuple(n) == me)
@@ -447,6 +452,9 @@ class TyreNode(Node):
             self.get_logger().debug(f'node graph not checked: {exc}')
             return
         if same > 1:
+            self._duplicate_timer = None  # warned once: stop looking
+            timer.cancel()
+            self.destroy_timer(timer)
             self.get_logger().warning(
                 f'{same} nodes are named {self.get_fully_qualified_name()}: another node '
                 'with this name is running; both answer every input, and parameter calls '
