@@ -351,9 +351,16 @@ def _evaluate_columns(aligned: Mapping[str, tuple[npt.NDArray[np.int64],
     for wheel, (t, inputs) in aligned.items():
         replay = WheelReplay(wheel, t, inputs, np.zeros(t.size, dtype=np.int32))
         if t.size:
-            result = segment.model.evaluate(
-                vx=inputs['speed'], slip=inputs['slip'], alpha=inputs['alpha'],
-                fz=inputs['fz'], camber=inputs['camber'], path='scalar' if exact else 'auto')
+            result: ModelResult | None = None
+            if exact and segment.model.kind == 'brush':   # the scalar path's bits, on arrays
+                from tyre_ros.core.brush_exact import evaluate_scalar_exact
+                result = evaluate_scalar_exact(segment.model.brush, inputs['speed'],
+                                               inputs['slip'], inputs['alpha'], inputs['fz'])
+            if result is None:
+                result = segment.model.evaluate(
+                    vx=inputs['speed'], slip=inputs['slip'], alpha=inputs['alpha'],
+                    fz=inputs['fz'], camber=inputs['camber'],
+                    path='scalar' if exact else 'auto')
             replay.results.append((np.arange(t.size, dtype=np.intp), result))
         out[wheel] = replay
     return out
