@@ -31,7 +31,8 @@ BAD_INPUTS = [
     dict(inputs_for(0, 0), slip=math.inf),
     dict(inputs_for(0, 0), slip=-1.5),
     dict(inputs_for(0, 0), alpha=math.radians(90.0)),
-    dict(inputs_for(0, 0), fz=1.0e9),
+    dict(inputs_for(0, 0), fz=1.0e6),  # deflection fz/Cz beyond the unloaded radius
+    dict(inputs_for(0, 0), fz=1.0e9),  # beyond the numeric domain (core.conventions)
 ]
 
 
@@ -127,7 +128,7 @@ def test_flood_of_invalid_messages_does_not_stop_a_good_wheel(tmp_path: Path,
             values = kv(statuses[-1])
             return all(f'invalid: {name}' in values for name in (
                 'nan_input', 'inf_input', 'slip_below_locked', 'alpha_out_of_range',
-                'load_beyond_model'))
+                'load_beyond_model', 'input_beyond_domain'))
         assert t.spin_until(all_reasons_counted, 15.0)
         statuses = t.wheel_diagnostics('tyre_node', 'fr')
         assert statuses[-1].level != DiagnosticStatus.OK  # WARN: the warm-up tick was valid
