@@ -142,18 +142,33 @@ def _state(at: IntArray, events: IntArray, v_ev: FloatArray, t_ev: IntArray, def
     return got, times, vals
 
 
+def _state_at_own(mine: IntArray, names: IntArray, k: int, v_ev: FloatArray,
+                  t_ev: IntArray) -> tuple[npt.NDArray[np.bool_], IntArray, FloatArray]:
+    """``_state`` at each of the wheel's own events (``at = mine + 1``), in one pass: the
+    last event of input ``k`` up to each event by a running maximum."""
+    last = np.maximum.accumulate(np.where(names == k, np.arange(mine.size), -1))
+    got = last >= 0
+    idx = mine[np.maximum(last, 0)]
+    return got, np.where(got, t_ev[idx], -1), np.where(got, v_ev[idx], 0.0)
+
+
 def _decide(at: IntArray, when: IntArray, inp: _Inputs, v_ev: FloatArray, t_ev: IntArray,
-            tmo: IntArray, consts: Mapping[int, float]
+            tmo: IntArray, consts: Mapping[int, float],
+            own: tuple[IntArray, IntArray] | None = None
             ) -> tuple[npt.NDArray[np.bool_], FloatArray]:
     """Fresh (every needed input received and fresh at ``when``) after the first ``at``
-    events, and the values then [n, 5]."""
+    events, and the values then [n, 5]. ``own`` = (the wheel's event indices, their input
+    indices) when ``at`` is ``mine + 1``."""
     ok = np.ones(at.size, dtype=bool)
     values = np.zeros((at.size, len(ALL_INPUTS)))
     for k in range(len(ALL_INPUTS)):
         if k in consts:
             values[:, k] = float(consts[k])
             continue
-        got, times, vals = _state(at, inp.events[k], v_ev, t_ev, 0.0)
+        if own is not None:
+            got, times, vals = _state_at_own(own[0], own[1], k, v_ev, t_ev)
+        else:
+            got, times, vals = _state(at, inp.events[k], v_ev, t_ev, 0.0)
         values[:, k] = vals
         if k not in inp.needed:
             continue
@@ -174,7 +189,8 @@ def _feed_wheel(policy: str, mine: IntArray, n_ev: IntArray, v_ev: FloatArray, t
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, len(ALL_INPUTS)))
     inp = _inputs(mine, n_ev, consts)
     when = t_ev[mine]
-    fresh, values = _decide(mine + 1, when, inp, v_ev, t_ev, tmo, consts)
+    names = n_ev[mine]
+    fresh, values = _decide(mine + 1, when, inp, v_ev, t_ev, tmo, consts, own=(mine, names))
     if policy == 'any_input':
         keep = np.flatnonzero(fresh)
         return mine[keep], when[keep], values[keep]
@@ -184,13 +200,14 @@ def _feed_wheel(policy: str, mine: IntArray, n_ev: IntArray, v_ev: FloatArray, t
     for k in inp.needed:
         if not tmo[k]:
             continue                              # received once is enough (fresh checks it)
-        loc = np.searchsorted(mine, inp.events[k])   # this input's events, local indices
-        if not loc.size:
+        mask = names == k
+        if not mask.any():
             return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, len(ALL_INPUTS)))
-        nxt = np.searchsorted(loc, local, side='right')
-        first_after = np.where(nxt < loc.size, loc[np.minimum(nxt, loc.size - 1)], m)
+        # the first event of this input after each local index (m: none), a running minimum
+        at_or_after = np.minimum.accumulate(np.where(mask, local, m)[::-1])[::-1]
+        first_after = np.append(at_or_after[1:], m)
         if k == CAMBER:   # only once received by o; else any later event carries it
-            first_after = np.where(local >= loc[0], first_after, 0)
+            first_after = np.where(local >= at_or_after[0], first_after, 0)
         np.maximum(ready, first_after, out=ready)
     # first fresh local index at or after i (m: none)
     cand = np.where(fresh, local, m)
