@@ -191,6 +191,10 @@ def read_columns(bag: Bag, series: dict[str, list[Sequence[tuple[int, str]]]],
     vals: dict[str, list[list[npt.NDArray[np.float64]]]] = {t: [] for t in series}
     other_data: list[tuple[int, bytes]] = []          # (piece-local index, data)
     names = sorted(wanted_names)
+    by_layout: dict[tuple[tuple[tuple[int, str], ...], ...], list[str]] = {}
+    for topic, layouts in series.items():
+        by_layout.setdefault(tuple(tuple(lay) for lay in layouts), []).append(topic)
+    groups = [(group, [list(lay) for lay in key]) for key, group in by_layout.items()]
     name_id = {n: i for i, n in enumerate(names)}
     base = 0
     done = 0
@@ -226,13 +230,20 @@ def read_columns(bag: Bag, series: dict[str, list[Sequence[tuple[int, str]]]],
             keys_o.append(np.arange(order, order + n, dtype=np.int64))
             topic_of.append(tid)
             order += n
-            for topic, layouts in series.items():
-                sel = keep[tid == name_id[topic]]
+            # one gather per field layout over all the topics that share it (Float64 data)
+            for group, group_layouts in groups:
+                ids = [name_id[t] for t in group]
+                in_group = np.isin(tid, ids) if len(ids) > 1 else tid == ids[0]
+                sel = keep[in_group]
+                of = tid[in_group]
                 try:
-                    vals[topic].append([gather(buf, start[sel], length[sel], lay)
-                                        for lay in layouts])
+                    gathered = [gather(buf, start[sel], length[sel], lay)
+                                for lay in group_layouts]
                 except NotColumnar:
                     return None
+                for topic, t_id in zip(group, ids, strict=True):
+                    mine = of == t_id
+                    vals[topic].append([g[mine] for g in gathered])
             for j in np.flatnonzero(np.isin(tid, [name_id[t] for t in others if t in name_id])):
                 s = int(start[keep[j]])
                 other_data.append((base + int(j), buf[s:s + int(length[keep[j]])]))
