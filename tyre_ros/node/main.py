@@ -20,11 +20,9 @@ from __future__ import annotations
 
 import argparse
 import re
-import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from types import FrameType
 
 import rclpy
 from rclpy.exceptions import (
@@ -41,38 +39,12 @@ from rclpy.utilities import remove_ros_args
 
 from tyre_ros.core.errors import TyreRosError
 from tyre_ros.node.ros_params import EXECUTORS
+from tyre_ros.node.stop import StopRequest
 
 STARTUP_ERRORS = (TyreRosError, InvalidParameterValueException, InvalidParameterTypeException,
                   ParameterException, NameValidationException, ValueError, OSError)
 EXIT_STARTUP_ERROR = 2
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 SPIN_TIMEOUT_S = 0.1  # the longest a stop request waits for the spin loop to notice it
-
-
-class StopRequest:
-    """SIGINT/SIGTERM as a request to stop between two callbacks.
-
-    rclpy's own handlers (and Python's default SIGINT handler) raise ``KeyboardInterrupt``
-    wherever the main thread happens to be, which can be half-way through a tick. These
-    handlers only note the signal; the spin loop stops when the running callback returns.
-    A second signal raises ``KeyboardInterrupt`` at once, for a node that does not stop.
-    """
-
-    def __init__(self) -> None:
-        self.signal: int | None = None
-
-    def install(self) -> None:
-        for sig in STOP_SIGNALS:
-            signal.signal(sig, self._handle)
-
-    def _handle(self, signum: int, frame: FrameType | None) -> None:
-        if self.signal is not None:
-            raise KeyboardInterrupt
-        self.signal = signum
-
-    @property
-    def requested(self) -> bool:
-        return self.signal is not None
 
 
 def make_executor(kind: str) -> Executor:

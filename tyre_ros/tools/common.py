@@ -5,20 +5,16 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import sys
-import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from types import FrameType, TracebackType
 from typing import Any, TextIO, TypeVar
 
 from tyre_ros.config import load_brush_params
 from tyre_ros.core.errors import TyreModelError, TyreRosError
 from tyre_ros.core.models import MODEL_KINDS, TyreModel
+from tyre_ros.node.stop import StopRequest as StopRequest  # re-exported for the tools
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-SLEEP_SLICE_S = 0.05  #: longest sleep between two looks at a stop request
 T = TypeVar('T')
 
 
@@ -113,53 +109,6 @@ def check_writable_dir(path: str | os.PathLike[str], option: str) -> None:
         probe.rmdir()
     except OSError as exc:
         raise TyreRosError(f'{option} {path}: cannot write in {parent}: {exc.strerror}') from None
-
-
-# -- stopping on SIGINT/SIGTERM -----------------------------------------------------------
-class StopRequest:
-    """SIGINT/SIGTERM as a request to stop at the next convenient point (the pattern of
-    ``tyre_ros.node.main.StopRequest``): the handlers only note the signal; a second one
-    raises ``KeyboardInterrupt`` at once. Use as a context manager: the previous handlers
-    come back on exit. :meth:`sleep` sleeps in short slices and returns early on a stop, so
-    no wait (``play --rate 1e-9``) outlasts a signal."""
-
-    def __init__(self) -> None:
-        self.signal: int | None = None
-        self._previous: dict[int, Any] = {}
-
-    def __enter__(self) -> StopRequest:
-        for sig in STOP_SIGNALS:
-            self._previous[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
-        self._previous.clear()
-
-    def _handle(self, signum: int, frame: FrameType | None) -> None:
-        if self.signal is not None:
-            raise KeyboardInterrupt
-        self.signal = signum
-
-    @property
-    def requested(self) -> bool:
-        return self.signal is not None
-
-    @property
-    def name(self) -> str:
-        return signal.Signals(self.signal).name if self.signal is not None else ''
-
-    def sleep(self, seconds: float) -> bool:
-        """Sleep up to ``seconds``; False when a stop was requested (at once or meanwhile)."""
-        deadline = time.monotonic() + max(0.0, seconds)
-        while not self.requested:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                return True
-            time.sleep(min(left, SLEEP_SLICE_S))
-        return False
 
 
 # -- reporting skipped bag data -----------------------------------------------------------
