@@ -30,7 +30,7 @@ from typing import Any, Final
 import numpy as np
 
 from .models import ModelResult, TyreModel
-from .sync import Sample
+from .sync import Sample, input_timeout_ns
 
 #: ``dynamics`` values: steady-state forces, or first-order relaxation over distance.
 DYNAMICS_MODES: Final[tuple[str, ...]] = ('steady', 'relaxation')
@@ -89,9 +89,7 @@ class WheelDynamics:
 
     @input_timeout.setter
     def input_timeout(self, seconds: float) -> None:
-        if not seconds > 0.0:
-            raise ValueError(f'input_timeout {seconds!r} s must be > 0')
-        self._timeout_ns = int(round(seconds * 1e9))  # as InputSync rounds it
+        self._timeout_ns = input_timeout_ns(seconds)  # as InputSync holds it
 
     def reset(self) -> int:
         """Start every wheel from the steady state at its next computation; returns the

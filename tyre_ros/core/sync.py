@@ -97,6 +97,14 @@ class WheelInputs:
             self.received[name] = 0
 
 
+def input_timeout_ns(seconds: float) -> int:
+    """An ``input_timeout`` [s] as it is held: whole nanoseconds (rounded); must be > 0
+    (``InputSync`` and ``WheelDynamics`` validate and round it here, so they agree)."""
+    if not seconds > 0.0:
+        raise ValueError(f'input_timeout {seconds!r} s must be > 0')
+    return int(round(seconds * 1e9))
+
+
 class InputSync:
     """The input-alignment state machine (see the module docstring)."""
 
@@ -124,9 +132,7 @@ class InputSync:
 
     @input_timeout.setter
     def input_timeout(self, seconds: float) -> None:
-        if not seconds > 0.0:
-            raise ValueError(f'input_timeout {seconds!r} s must be > 0')
-        self._timeout_ns = int(round(seconds * 1e9))
+        self._timeout_ns = input_timeout_ns(seconds)
 
     def set_timeout(self, name: str, seconds: float | None) -> None:
         """The timeout of input ``name`` [s], for every wheel: ``None`` = ``input_timeout``,
