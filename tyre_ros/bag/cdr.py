@@ -186,6 +186,27 @@ class _Step:
     index: int | None
 
 
+def gather_values(data: npt.NDArray[np.uint8], starts: npt.NDArray[np.int64],
+                  offsets: Sequence[tuple[int, str]], big: npt.NDArray[np.bool_]
+                  ) -> npt.NDArray[np.float64]:
+    """The field at the fixed ``offsets`` (one primitive, or a time's sec and nanosec) of
+    every message starting at ``starts`` in ``data`` (length and encapsulation already
+    checked; ``big``: the big-endian messages), as float64."""
+    values = []
+    for offset, prim in offsets:
+        size, code = PRIMITIVES[prim]
+        idx = (starts + ENCAPSULATION_HEADER_SIZE + offset)[:, None] + np.arange(size)
+        raw = np.ascontiguousarray(data[idx])
+        dtype = np.dtype(code if code != '?' else 'u1')
+        out = raw.view(dtype.newbyteorder('<')).reshape(-1).astype(np.float64)
+        if big.any():
+            out[big] = raw[big].view(dtype.newbyteorder('>')).reshape(-1)
+        values.append(out)
+    if len(values) == 2:
+        return values[0] + values[1] * 1e-9
+    return values[0]
+
+
 class FieldExtractor:
     """Decode one numeric field from CDR messages of one type.
 
@@ -385,16 +406,4 @@ class FieldExtractor:
             i = int(np.flatnonzero(~(little | big))[0])
             raise BagError(f'message {i}: unknown CDR encapsulation kind {int(kinds[i])}',
                            source=self.schema_name, key=self.path)
-        values = []
-        for offset, prim in offsets:
-            size, code = PRIMITIVES[prim]
-            idx = (starts + ENCAPSULATION_HEADER_SIZE + offset)[:, None] + np.arange(size)
-            raw = np.ascontiguousarray(data[idx])
-            dtype = np.dtype(code if code != '?' else 'u1')
-            out = raw.view(dtype.newbyteorder('<')).reshape(-1).astype(np.float64)
-            if big.any():
-                out[big] = raw[big].view(dtype.newbyteorder('>')).reshape(-1)
-            values.append(out)
-        if len(values) == 2:
-            return values[0] + values[1] * 1e-9
-        return values[0]
+        return gather_values(data, starts, offsets, big)

@@ -28,7 +28,7 @@ import numpy.typing as npt
 from tyre_ros.bag import Bag
 from tyre_ros.bag import reader as rd
 from tyre_ros.bag.cdr import BIG_ENDIAN_KINDS, ENCAPSULATION_HEADER_SIZE, LITTLE_ENDIAN_KINDS
-from tyre_ros.bag.cdr import PRIMITIVES
+from tyre_ros.bag.cdr import PRIMITIVES, gather_values
 from tyre_ros.bag.errors import BagError
 
 IntArray = npt.NDArray[np.int64]
@@ -157,19 +157,7 @@ def gather(buf: bytes, starts: IntArray, lengths: IntArray, offsets: Sequence[tu
     big = np.isin(kinds, list(BIG_ENDIAN_KINDS))
     if not bool(np.all(little | big)):
         raise NotColumnar('encapsulation')
-    values = []
-    for offset, prim in offsets:
-        size, code = PRIMITIVES[prim]
-        idx = (starts + ENCAPSULATION_HEADER_SIZE + offset)[:, None] + np.arange(size)
-        raw = np.ascontiguousarray(data[idx])
-        dtype = np.dtype(code if code != '?' else 'u1')
-        out = raw.view(dtype.newbyteorder('<')).reshape(-1).astype(np.float64)
-        if big.any():
-            out[big] = raw[big].view(dtype.newbyteorder('>')).reshape(-1)
-        values.append(out)
-    if len(values) == 2:
-        return values[0] + values[1] * 1e-9
-    return values[0]
+    return gather_values(data, starts, offsets, big)
 
 
 def read_columns(bag: Bag, series: dict[str, list[Sequence[tuple[int, str]]]],
