@@ -76,9 +76,10 @@ def _p(default: float, unit: str, minimum: float, maximum: float, description: s
 class BrushParams:
     """Parameters of the Sorniotti-Vigliani anisotropic brush model (MODEL.md sections 2-3).
 
-    Defaults describe a 205/55 R16 passenger-car tyre at a nominal load of 4 kN (see the
-    README for where each number comes from). Construction validates every value and raises
-    ``TyreModelError`` naming the key, the value and the range; nothing is clamped.
+    Defaults describe a 205/55 R16 passenger-car tyre at a nominal load of 4 kN (see
+    docs/brush_model.md for where each number comes from). Construction validates every
+    value and raises ``TyreModelError`` naming the key, the value and the range; nothing is
+    clamped.
     """
 
     unloaded_radius: float = _p(
