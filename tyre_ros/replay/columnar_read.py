@@ -265,18 +265,8 @@ def collect_columnar(bag: Bag, layout: Any, others: Sequence[str] = (),
                      progress: Callable[[int], None] | None = None) -> Any:
     """``inputs.collect`` through ``read_columns``: the same ``Events``, or None."""
     from tyre_ros.bag.cdr import FieldExtractor
-    from tyre_ros.replay.inputs import Events, extractor
-    by_topic: dict[str, list[int]] = {}
-    keys: list[tuple[str, str]] = []
-    constants: list[tuple[str, str, float]] = []
-    sources = []
-    for source in layout.sources:
-        if source.constant is None:
-            by_topic.setdefault(source.topic, []).append(len(keys))
-            keys.append((source.wheel, source.name))
-            sources.append(source)
-        else:
-            constants.append((source.wheel, source.name, source.constant))
+    from tyre_ros.replay.inputs import events_from_parts, extractor, split_sources
+    by_topic, keys, constants, sources = split_sources(layout)
     series: dict[str, list[Sequence[tuple[int, str]]]] = {}
     for topic, indices in by_topic.items():
         layouts: list[Sequence[tuple[int, str]]] = []
@@ -303,13 +293,4 @@ def collect_columnar(bag: Bag, layout: Any, others: Sequence[str] = (),
             if sources[index].scale != 1.0:
                 values = values * sources[index].scale
             parts.append((order, times, np.full(values.size, index, dtype=np.int32), values))
-    if parts:
-        o, t, k, v = (np.concatenate(col) for col in zip(*parts, strict=True))
-        idx = np.lexsort((k, o))
-        o, t, k, v = o[idx], t[idx], k[idx], v[idx]
-    else:
-        o = t = np.zeros(0, dtype=np.int64)
-        k = np.zeros(0, dtype=np.int32)
-        v = np.zeros(0)
-    return Events(o, t, k.astype(np.int32), v.astype(np.float64), tuple(keys),
-                  tuple(constants), extra)
+    return events_from_parts(parts, keys, constants, extra)

@@ -229,13 +229,14 @@ class Events:
     others: dict[str, list[tuple[int, int, bytes]]]  #: topic -> (order, log time, CDR)
 
 
-def collect(bag: Bag, layout: Layout, others: Sequence[str] = (),
-            progress: Callable[[int], None] | None = None) -> Events:
-    """Read every input series, and the ``others`` topics, in one pass over the bag."""
-    from tyre_ros.replay.columnar_read import collect_columnar
-    fast = collect_columnar(bag, layout, others, progress)  # whole chunks with numpy
-    if fast is not None:
-        return fast  # type: ignore[no-any-return]
+Part = tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int32],
+             npt.NDArray[np.float64]]  #: bag order, log times, source index, values
+
+
+def split_sources(layout: Layout) -> tuple[dict[str, list[int]], list[tuple[str, str]],
+                                           list[tuple[str, str, float]], list[Source]]:
+    """The layout's sources read from topics (by topic: their indices into the keys, the
+    ``(wheel, input)`` keys and the sources) and its constants ``(wheel, input, value)``."""
     by_topic: dict[str, list[int]] = {}
     keys: list[tuple[str, str]] = []
     constants: list[tuple[str, str, float]] = []
@@ -247,6 +248,33 @@ def collect(bag: Bag, layout: Layout, others: Sequence[str] = (),
             sources.append(source)
         else:
             constants.append((source.wheel, source.name, source.constant))
+    return by_topic, keys, constants, sources
+
+
+def events_from_parts(parts: Sequence[Part], keys: Sequence[tuple[str, str]],
+                      constants: Sequence[tuple[str, str, float]],
+                      extra: dict[str, list[tuple[int, int, bytes]]]) -> Events:
+    """The ``Events`` of the read series ``parts`` (one a source), in bag order."""
+    if parts:
+        o, t, k, v = (np.concatenate(col) for col in zip(*parts, strict=True))
+        idx = np.lexsort((k, o))  # bag order; a topic mapped twice keeps map order
+        o, t, k, v = o[idx], t[idx], k[idx], v[idx]
+    else:
+        o = t = np.zeros(0, dtype=np.int64)
+        k = np.zeros(0, dtype=np.int32)
+        v = np.zeros(0)
+    return Events(o, t, k.astype(np.int32), v.astype(np.float64), tuple(keys),
+                  tuple(constants), extra)
+
+
+def collect(bag: Bag, layout: Layout, others: Sequence[str] = (),
+            progress: Callable[[int], None] | None = None) -> Events:
+    """Read every input series, and the ``others`` topics, in one pass over the bag."""
+    from tyre_ros.replay.columnar_read import collect_columnar
+    fast = collect_columnar(bag, layout, others, progress)  # whole chunks with numpy
+    if fast is not None:
+        return fast  # type: ignore[no-any-return]
+    by_topic, keys, constants, sources = split_sources(layout)
     wanted_others = [t for t in others if t in bag.topics and t not in by_topic]
     data: dict[str, list[bytes]] = {t: [] for t in by_topic}
     times: dict[str, list[int]] = {t: [] for t in by_topic}
@@ -261,8 +289,7 @@ def collect(bag: Bag, layout: Layout, others: Sequence[str] = (),
             extra[msg.topic].append((n, msg.log_time_ns, bytes(msg.data)))
         if progress is not None and n % 65536 == 0:
             progress(n)
-    parts: list[tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int32],
-                      npt.NDArray[np.float64]]] = []
+    parts: list[Part] = []
     for topic, indices in by_topic.items():
         if not data[topic]:
             continue
@@ -273,13 +300,4 @@ def collect(bag: Bag, layout: Layout, others: Sequence[str] = (),
             parts.append((np.asarray(order[topic], dtype=np.int64),
                           np.asarray(times[topic], dtype=np.int64),
                           np.full(len(values), index, dtype=np.int32), values))
-    if parts:
-        o, t, k, v = (np.concatenate(col) for col in zip(*parts, strict=True))
-        idx = np.lexsort((k, o))  # bag order; a topic mapped twice keeps map order
-        o, t, k, v = o[idx], t[idx], k[idx], v[idx]
-    else:
-        o = t = np.zeros(0, dtype=np.int64)
-        k = np.zeros(0, dtype=np.int32)
-        v = np.zeros(0)
-    return Events(o, t, k.astype(np.int32), v.astype(np.float64), tuple(keys),
-                  tuple(constants), extra)
+    return events_from_parts(parts, keys, constants, extra)
