@@ -33,49 +33,25 @@ import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-PARAMS = REPO / 'config' / 'tyre_node.yaml'
-WHEELS = ('fl', 'fr', 'rl', 'rr')
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from node_harness import (  # noqa: E402
+    FZ0,
+    PARAMS,
+    REPO,
+    WHEELS,
+    cpu_share,
+    decode_wrenches,
+    drain,
+    percentiles,
+    publisher_figures,
+    ros_env,
+    spin_while,
+    stop_node,
+    wait_for_node,
+)
+
 INPUTS = ('speed', 'slip', 'alpha', 'fz')
-FZ0 = 3000.0
-CLK_TCK = os.sysconf('SC_CLK_TCK')
-CPU_SAMPLE_NS = 50_000_000
-
-
-def decode_wrenches(received: list[tuple[bytes, int]]) -> list[tuple[int, int, int]]:
-    """(tick, receive time, stamp in ns) of received serialized WrenchStamped: the tick is
-    ``force.z - FZ0``; decoded with the package's CDR field extractor."""
-    from tyre_ros.bag.cdr import FieldExtractor
-    from tyre_ros.bag.msgdefs import full_definition_text
-    if not received:
-        return []
-    schema = 'geometry_msgs/msg/WrenchStamped'
-    text = full_definition_text(schema)
-    raws = [raw for raw, _ in received]
-    fz, sec, nanosec = (FieldExtractor(schema, text, path).extract_many(raws)
-                        for path in ('wrench.force.z', 'header.stamp.sec',
-                                     'header.stamp.nanosec'))
-    return [(int(round(z - FZ0)), t_rx, int(s) * 1_000_000_000 + int(n))
-            for (_, t_rx), z, s, n in zip(received, fz.tolist(), sec.tolist(),
-                                          nanosec.tolist(), strict=True)]
-
-
-def _percentiles(values: list[float]) -> tuple[float, float]:
-    values = sorted(values)
-    if not values:
-        return float('nan'), float('nan')
-    return values[len(values) // 2], values[min(len(values) - 1, int(0.99 * len(values)))]
-
-
-def _env() -> dict[str, str]:
-    env = os.environ  # this process (the receiver) and the children share the settings
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    env.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 50))
-    prefix = sys.prefix
-    env['AMENT_PREFIX_PATH'] = prefix + (':' + env['AMENT_PREFIX_PATH']
-                                         if env.get('AMENT_PREFIX_PATH') else '')
-    env.pop('ROS_PYTHON_CHECK_FIELDS', None)  # measure the production path
-    return dict(env)
 
 
 def publisher_main(ns: str, rate: float, duration: float, out: str) -> None:
@@ -126,11 +102,6 @@ def publisher_main(ns: str, rate: float, duration: float, out: str) -> None:
     rclpy.shutdown()
 
 
-def _cpu_s(pid: int) -> float:
-    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLK_TCK
-
-
 #: command prefix for the node process (``--pin``: taskset to CPU 1)
 NODE_PREFIX: list[str] = []
 
@@ -145,7 +116,7 @@ def run_executor(executor: str, rates: list[float], duration: float,
 
     ns = f'/bench_{executor}' + (f'_{dynamics}' if dynamics else '')
     label = executor + (f'/{dynamics}' if dynamics else '')
-    env = _env()  # before rclpy.init below
+    env = ros_env()  # before rclpy.init below
     if executor == 'baseline':
         cmd = [sys.executable, str(REPO / 'bench' / 'echo_node.py'), '--ros-args']
     else:
@@ -173,11 +144,7 @@ def run_executor(executor: str, rates: list[float], duration: float,
     ex.add_node(rx)
     rows = []
     try:
-        deadline = time.monotonic() + 30.0  # the node's wrenches matched before any tick (a
-        while any(sub.get_publisher_count() == 0 for sub in subs):  # slow start lost the
-            if time.monotonic() > deadline:                       # first ticks)
-                raise SystemExit('the node did not appear')
-            ex.spin_once(timeout_sec=0.05)
+        wait_for_node(ex, subs)
         for rate in rates:
             for w in WHEELS:
                 received[w].clear()
@@ -186,29 +153,9 @@ def run_executor(executor: str, rates: list[float], duration: float,
             pub = subprocess.Popen(
                 [sys.executable, __file__, '--role', 'publish', '--ns', ns, '--rate',
                  str(rate), '--duration', str(duration), '--out', out], env=env)
-            cpu_samples = []
-            next_cpu = 0
-            while pub.poll() is None:
-                ex.spin_once(timeout_sec=0.05)  # one event per call
-                now = time.time_ns()
-                if now >= next_cpu:  # not after every wrench: /proc reads delay the next one
-                    cpu_samples.append((now, _cpu_s(node_proc.pid)))
-                    next_cpu = now + CPU_SAMPLE_NS
-            # drain: until nothing new arrives for 0.5 s (at most 3 s), so that wrenches
-            # still queued in the receiver are not counted as lost
-            hard_end = time.monotonic() + 3.0
-            quiet_end = time.monotonic() + 0.5
-            count = sum(len(v) for v in received.values())
-            while time.monotonic() < min(quiet_end, hard_end):
-                ex.spin_once(timeout_sec=0.02)
-                now_count = sum(len(v) for v in received.values())
-                if now_count != count:
-                    count = now_count
-                    quiet_end = time.monotonic() + 0.5
-            if pub.returncode != 0:
-                raise SystemExit(f'publisher failed ({pub.returncode})')
-            data = json.loads(Path(out).read_text())
-            os.unlink(out)
+            cpu_samples = spin_while(ex, pub, node_proc.pid)
+            drain(ex, received)
+            data = publisher_figures(pub, out)
             sent, t0, t1 = data['sent'], data['start'], data['end']
             lat = []
             after_stamp = []  # the wrench's stamp (node receive time of the completing
@@ -225,11 +172,9 @@ def run_executor(executor: str, rates: list[float], duration: float,
             lost = len(sent) * len(WHEELS) - got
             first_lost = min((k for w in WHEELS for k in set(range(len(sent))) - answered[w]),
                              default=-1)
-            inside = [(t, c) for t, c in cpu_samples if t0 <= t <= t1]
-            cpu = ((inside[-1][1] - inside[0][1]) / ((inside[-1][0] - inside[0][0]) * 1e-9)
-                   if len(inside) > 1 else float('nan'))
-            p50, p99 = _percentiles(lat)
-            s50, s99 = _percentiles(after_stamp)
+            cpu = cpu_share(cpu_samples, t0, t1)
+            p50, p99 = percentiles(lat)
+            s50, s99 = percentiles(after_stamp)
             achieved = len(sent) / ((t1 - t0) * 1e-9)
             # the publisher's own lateness shows when the whole machine stalled: a tick
             # published > 1 ms after its planned time was held up before the node saw it
@@ -249,11 +194,7 @@ def run_executor(executor: str, rates: list[float], duration: float,
         ex.shutdown()
         rx.destroy_node()
         rclpy.shutdown()
-        node_proc.send_signal(2)
-        try:
-            node_proc.wait(10)
-        except subprocess.TimeoutExpired:
-            node_proc.kill()
+        stop_node(node_proc)
     return rows
 
 

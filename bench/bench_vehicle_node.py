@@ -29,7 +29,20 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_node  # noqa: E402
-from bench_node import PARAMS, REPO, WHEELS, _cpu_s, _env, _percentiles  # noqa: E402
+from node_harness import (  # noqa: E402
+    PARAMS,
+    REPO,
+    WHEELS,
+    cpu_share,
+    decode_wrenches,
+    drain,
+    percentiles,
+    publisher_figures,
+    ros_env,
+    spin_while,
+    stop_node,
+    wait_for_node,
+)
 
 
 def publisher_main(ns: str, rate: float, duration: float, out: str) -> None:
@@ -101,7 +114,7 @@ def run_vehicle(rates: list[float], duration: float) -> list[dict[str, float]]:
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     ns = '/bench_vehicle'
-    env = _env()
+    env = ros_env()
     cmd = [str(Path(sys.prefix) / 'bin' / 'tyre_node', ), '--executor', 'events',
            '--ros-args', '--params-file', str(PARAMS), '-p', 'inputs:=vehicle']
     log = tempfile.NamedTemporaryFile(prefix='bench_vehicle_node_', suffix='.log',
@@ -123,11 +136,7 @@ def run_vehicle(rates: list[float], duration: float) -> list[dict[str, float]]:
     ex.add_node(rx)
     rows = []
     try:
-        deadline = time.monotonic() + 30.0   # the node's outputs matched before any tick
-        while any(sub.get_publisher_count() == 0 for sub in subs):
-            if time.monotonic() > deadline:
-                raise SystemExit('the node did not appear')
-            ex.spin_once(timeout_sec=0.05)
+        wait_for_node(ex, subs)
         for rate in rates:
             for w in topics:
                 received[w].clear()
@@ -136,27 +145,9 @@ def run_vehicle(rates: list[float], duration: float) -> list[dict[str, float]]:
             pub = subprocess.Popen(
                 [sys.executable, __file__, '--role', 'publish', '--ns', ns, '--rate',
                  str(rate), '--duration', str(duration), '--out', out], env=env)
-            cpu_samples = []
-            next_cpu = 0
-            while pub.poll() is None:
-                ex.spin_once(timeout_sec=0.05)
-                now = time.time_ns()
-                if now >= next_cpu:
-                    cpu_samples.append((now, _cpu_s(node_proc.pid)))
-                    next_cpu = now + bench_node.CPU_SAMPLE_NS
-            hard_end = time.monotonic() + 3.0
-            quiet_end = time.monotonic() + 0.5
-            count = sum(len(v) for v in received.values())
-            while time.monotonic() < min(quiet_end, hard_end):
-                ex.spin_once(timeout_sec=0.02)
-                now_count = sum(len(v) for v in received.values())
-                if now_count != count:
-                    count = now_count
-                    quiet_end = time.monotonic() + 0.5
-            if pub.returncode != 0:
-                raise SystemExit(f'publisher failed ({pub.returncode})')
-            data = json.loads(Path(out).read_text())
-            os.unlink(out)
+            cpu_samples = spin_while(ex, pub, node_proc.pid)
+            drain(ex, received)
+            data = publisher_figures(pub, out)
             index = {s: k for k, s in enumerate(data['stamps'])}
             sent, t0, t1 = data['sent'], data['start'], data['end']
             lat: list[float] = []
@@ -164,7 +155,7 @@ def run_vehicle(rates: list[float], duration: float) -> list[dict[str, float]]:
             answered: dict[str, set[int]] = {}
             for w in topics:
                 seen = answered[w] = set()
-                for _, t_rx, stamp in bench_node.decode_wrenches(received[w]):
+                for _, t_rx, stamp in decode_wrenches(received[w]):
                     k = index.get(stamp)
                     if k is not None and k not in seen:
                         seen.add(k)
@@ -174,11 +165,9 @@ def run_vehicle(rates: list[float], duration: float) -> list[dict[str, float]]:
             n = len(sent)
             lost = n * len(WHEELS) - sum(len(answered[w]) for w in WHEELS)
             lost_vehicle = n - len(answered['vehicle'])
-            inside = [(t, c) for t, c in cpu_samples if t0 <= t <= t1]
-            cpu = ((inside[-1][1] - inside[0][1]) / ((inside[-1][0] - inside[0][0]) * 1e-9)
-                   if len(inside) > 1 else float('nan'))
-            p50, p99 = _percentiles(lat)
-            s50, s99 = _percentiles(from_stamp)
+            cpu = cpu_share(cpu_samples, t0, t1)
+            p50, p99 = percentiles(lat)
+            s50, s99 = percentiles(from_stamp)
             late_ms = [x * 1e3 for x in data['late']]
             row = {'rate': rate, 'ticks': n, 'lost': lost, 'lost_vehicle': lost_vehicle,
                    'p50_ms': p50, 'p99_ms': p99, 'stamp_p50_ms': s50, 'stamp_p99_ms': s99,
@@ -193,11 +182,7 @@ def run_vehicle(rates: list[float], duration: float) -> list[dict[str, float]]:
         ex.shutdown()
         rx.destroy_node()
         rclpy.shutdown()
-        node_proc.send_signal(2)
-        try:
-            node_proc.wait(10)
-        except subprocess.TimeoutExpired:
-            node_proc.kill()
+        stop_node(node_proc)
         log.close()
         print(f'  (node log: {log.name})')
     return rows
