@@ -15,7 +15,7 @@ import time
 from collections import defaultdict
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import pytest
 import rclpy
@@ -39,6 +39,7 @@ WARM_UP_INPUTS = {'speed': 10.0, 'slip': -0.1, 'alpha': 0.08, 'fz': WARM_UP_FZ}
 NODE_EXE = Path(sys.prefix) / 'bin' / 'tyre_node'
 INPUTS = ('speed', 'slip', 'alpha', 'fz')
 WHEELS = ('fl', 'fr', 'rl', 'rr')
+T = TypeVar('T')
 RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST)
 BEST_EFFORT = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -71,6 +72,14 @@ class NodeProcess:
                 self.proc.kill()
                 self.proc.wait(5)
         return self.proc.returncode
+
+    def stop_clean(self, sig: int = signal.SIGINT) -> str:
+        """``stop(sig)``, asserting exit code 0 and no traceback; returns the stderr."""
+        rc = self.stop(sig)
+        err = self.stderr()
+        assert rc == 0, err
+        assert 'Traceback' not in err, err
+        return err
 
     def kill(self) -> None:
         if self.proc.poll() is None:
@@ -206,6 +215,20 @@ class Tester:
     def latest_level(self, wheel: str, node_name: str = 'tyre_node') -> int | None:
         statuses = self.wheel_diagnostics(node_name, wheel)
         return statuses[-1].level if statuses else None
+
+
+def drive_and_stop(proc: NodeProcess, tester: Any, work: Callable[[], T]) -> tuple[T, str]:
+    """``work()`` against the running node, then the tester closed and the node stopped
+    cleanly (``stop_clean``); the node is killed when ``work`` fails. Returns what ``work``
+    returned and the node's stderr."""
+    try:
+        result = work()
+    except BaseException:
+        proc.kill()
+        raise
+    finally:
+        tester.close()
+    return result, proc.stop_clean()
 
 
 def kv(status: Any) -> dict[str, str]:

@@ -41,9 +41,7 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[NodeProcess,
         yield proc, tester
     finally:
         tester.close()
-        rc = proc.stop()
-        assert rc == 0, proc.stderr()
-        assert 'Traceback' not in proc.stderr()
+        proc.stop_clean()
 
 
 def test_every_wrench_matches_the_core(rig: tuple[NodeProcess, Tester]) -> None:

@@ -36,7 +36,14 @@ from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
-from test_node_support import PARAMS, REPO, NodeProcess, Tester, stamp_ns  # noqa: E402
+from test_node_support import (  # noqa: E402
+    PARAMS,
+    REPO,
+    NodeProcess,
+    Tester,
+    drive_and_stop,
+    stamp_ns,
+)
 
 from tyre_ros.bag import open_bag  # noqa: E402
 from tyre_ros.config import load_brush_params  # noqa: E402
@@ -148,21 +155,15 @@ def record(workdir: Path, ns: str, n_ticks: int, change_at: int | None,
     bag = workdir / f'rec{ns.replace("/", "_")}'
     proc = start_recording_node(workdir, ns, bag)
     t = Tester(f'tester{ns.replace("/", "_")}')
-    try:
+
+    def work() -> tuple[Any, Any, Any]:
         t.publishers(ns, WHEELS)
         t.listen(ns, WHEELS)
         t.wait_discovery()
         t.warm_up(WHEELS)
-        sent, inputs, live = drive(t, ns, n_ticks, change_at, change, special)
-    except BaseException:
-        proc.kill()
-        raise
-    finally:
-        t.close()
-    rc = proc.stop(signal.SIGINT)
-    err = proc.stderr()
-    assert rc == 0, err
-    assert 'Traceback' not in err, err
+        return drive(t, ns, n_ticks, change_at, change, special)
+
+    (sent, inputs, live), err = drive_and_stop(proc, t, work)
     return Run(ns, bag, dict(sent), dict(inputs), live, err)
 
 

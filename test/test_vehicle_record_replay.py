@@ -16,7 +16,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -40,7 +39,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
-from test_node_support import RELIABLE, REPO, NodeProcess, stamp_ns  # noqa: E402
+from test_node_support import RELIABLE, REPO, NodeProcess, drive_and_stop, stamp_ns  # noqa: E402
 from vehicle_bag import T0, write_bag  # noqa: E402
 
 from tyre_ros.bag import open_bag  # noqa: E402
@@ -219,17 +218,7 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Live:
                                         f'record.path:={recording}',
                                         '-p', 'qos.reliability:=reliable'])
     t = VehicleTester()
-    try:
-        drive(t, source)
-    except BaseException:
-        proc.kill()
-        raise
-    finally:
-        t.close()
-    rc = proc.stop(signal.SIGINT)
-    err = proc.stderr()
-    assert rc == 0, err
-    assert 'Traceback' not in err, err
+    _, err = drive_and_stop(proc, t, lambda: drive(t, source))
     return Live(source, recording, dict(t.wrenches), dict(t.vehicle), dict(t.patches), err)
 
 
