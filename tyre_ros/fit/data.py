@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import math
 from collections import Counter
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Final
 
@@ -119,6 +120,17 @@ def samples_from_tir(tyre: TirTyre) -> Samples:
     return samples.subset(ok)
 
 
+def csv_number(row: Mapping[str, str | None], column: str) -> tuple[float, str | None]:
+    """The cell of ``column`` in a ``csv.DictReader`` row as a float (surrounding blanks
+    ignored); ``(NaN, the stripped cell)`` when it is not a number (a missing cell is '').
+    What a number is for every CSV input (``read_samples_csv``, ``tyre-ros eval``)."""
+    cell = (row.get(column) or '').strip()
+    try:
+        return float(cell), None
+    except ValueError:
+        return math.nan, cell
+
+
 def read_samples_csv(path: str) -> Samples:
     """Rows of a CSV file (columns ``REQUIRED_COLUMNS``, optionally ``OPTIONAL_COLUMNS``).
 
@@ -147,11 +159,8 @@ def read_samples_csv(path: str) -> Samples:
                 values: list[float] = []
                 reason = ''
                 for c in present:
-                    cell = (row.get(c) or '').strip()
-                    try:
-                        value = float(cell)
-                    except ValueError:
-                        value = math.nan
+                    value, bad = csv_number(row, c)
+                    if bad is not None:
                         reason = reason or f'column {c}: not a number'
                     if not reason and not math.isfinite(value):
                         reason = f'column {c}: not finite'

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import math
 import sys
 from collections import Counter
 from typing import Any
@@ -14,6 +13,7 @@ import numpy.typing as npt
 
 from tyre_ros.core.conventions import SIGN_CONVENTION_TEXT, Status, regime_text, status_text
 from tyre_ros.core.errors import TyreRosError
+from tyre_ros.fit.data import csv_number
 from tyre_ros.tools.common import add_model_options, check_writable_file, model_from_args
 
 REQUIRED = ('vx', 'slip', 'alpha', 'fz')
@@ -55,12 +55,9 @@ def read_inputs(path: str) -> tuple[dict[str, npt.NDArray[np.float64]], list[str
                 line = reader.line_num
                 problem = ''
                 for c in present:
-                    cell = (row.get(c) or '').strip()
-                    try:
-                        value = float(cell)
-                    except ValueError:
-                        value = math.nan
-                        problem = problem or f'line {line}: column {c}: {cell!r} is not a number'
+                    value, bad = csv_number(row, c)
+                    if bad is not None:
+                        problem = problem or f'line {line}: column {c}: {bad!r} is not a number'
                     cols[c].append(value)
                 problems.append(problem)
     except OSError as exc:
