@@ -35,11 +35,9 @@ from node_harness import (  # noqa: E402
     WHEELS,
     cpu_share,
     decode_wrenches,
-    drain,
+    measure_rate,
     percentiles,
-    publisher_figures,
     ros_env,
-    spin_while,
     stop_node,
     wait_for_node,
 )
@@ -138,16 +136,8 @@ def run_vehicle(rates: list[float], duration: float) -> list[dict[str, float]]:
     try:
         wait_for_node(ex, subs)
         for rate in rates:
-            for w in topics:
-                received[w].clear()
-            with tempfile.NamedTemporaryFile(suffix='.json', delete=False) as f:
-                out = f.name
-            pub = subprocess.Popen(
-                [sys.executable, __file__, '--role', 'publish', '--ns', ns, '--rate',
-                 str(rate), '--duration', str(duration), '--out', out], env=env)
-            cpu_samples = spin_while(ex, pub, node_proc.pid)
-            drain(ex, received)
-            data = publisher_figures(pub, out)
+            data, cpu_samples = measure_rate(ex, __file__, ns, rate, duration, env,
+                                             node_proc.pid, received)
             index = {s: k for k, s in enumerate(data['stamps'])}
             sent, t0, t1 = data['sent'], data['start'], data['end']
             lat: list[float] = []

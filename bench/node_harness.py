@@ -8,6 +8,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -111,6 +112,25 @@ def publisher_figures(pub: subprocess.Popen[Any], out: str) -> dict[str, Any]:
     data: dict[str, Any] = json.loads(Path(out).read_text())
     os.unlink(out)
     return data
+
+
+def measure_rate(ex: Any, script: str, ns: str, rate: float, duration: float,
+                 env: dict[str, str], node_pid: int,
+                 received: dict[str, list[tuple[bytes, int]]]
+                 ) -> tuple[dict[str, Any], list[tuple[int, float]]]:
+    """One rate: ``received`` emptied, the publisher role of ``script`` (``--role publish``)
+    run as a process while the receiver spins, then drained. Returns the publisher's
+    figures and the node's CPU samples."""
+    for messages in received.values():
+        messages.clear()
+    with tempfile.NamedTemporaryFile(suffix='.json', delete=False) as f:
+        out = f.name
+    pub = subprocess.Popen(
+        [sys.executable, script, '--role', 'publish', '--ns', ns, '--rate',
+         str(rate), '--duration', str(duration), '--out', out], env=env)
+    cpu_samples = spin_while(ex, pub, node_pid)
+    drain(ex, received)
+    return publisher_figures(pub, out), cpu_samples
 
 
 def cpu_share(cpu_samples: list[tuple[int, float]], t0: int, t1: int) -> float:
