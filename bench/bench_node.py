@@ -40,12 +40,11 @@ from node_harness import (  # noqa: E402
     REPO,
     WHEELS,
     cpu_share,
+    Receiver,
     decode_wrenches,
-    measure_rate,
     percentiles,
     ros_env,
     stop_node,
-    wait_for_node,
 )
 
 INPUTS = ('speed', 'slip', 'alpha', 'fz')
@@ -106,11 +105,6 @@ NODE_PREFIX: list[str] = []
 def run_executor(executor: str, rates: list[float], duration: float,
                  patch_decimation: int | None = None,
                  dynamics: str | None = None) -> list[dict[str, float]]:
-    import rclpy
-    from geometry_msgs.msg import WrenchStamped
-    from rclpy.experimental import EventsExecutor
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-
     ns = f'/bench_{executor}' + (f'_{dynamics}' if dynamics else '')
     label = executor + (f'/{dynamics}' if dynamics else '')
     env = ros_env()  # before rclpy.init below
@@ -125,26 +119,13 @@ def run_executor(executor: str, rates: list[float], duration: float,
             cmd += ['-p', f'dynamics:={dynamics}']
     node_proc = subprocess.Popen([*NODE_PREFIX, *cmd, '-r', f'__ns:={ns}'], env=env,
                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    rclpy.init()
-    rx = rclpy.create_node('bench_receiver')
-    received: dict[str, list[tuple[bytes, int]]] = {w: [] for w in WHEELS}
-    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-    subs = []
-    for w in WHEELS:
-        # raw: the receiver only takes its timestamp and keeps the bytes (it shares the
-        # 2 cores, so its own work must add as little as possible); decoded after the run
-        def cb(raw: bytes, w: str = w) -> None:
-            received[w].append((raw, time.time_ns()))
-        subs.append(rx.create_subscription(WrenchStamped, f'{ns}/{w}/wrench', cb, qos,
-                                           raw=True))
-    ex = EventsExecutor()
-    ex.add_node(rx)
+    rx = Receiver('bench_receiver', {w: f'{ns}/{w}/wrench' for w in WHEELS})
+    received = rx.received
     rows = []
     try:
-        wait_for_node(ex, subs)
+        rx.wait_for_node()
         for rate in rates:
-            data, cpu_samples = measure_rate(ex, __file__, ns, rate, duration, env,
-                                             node_proc.pid, received)
+            data, cpu_samples = rx.measure(__file__, ns, rate, duration, env, node_proc.pid)
             sent, t0, t1 = data['sent'], data['start'], data['end']
             lat = []
             after_stamp = []  # the wrench's stamp (node receive time of the completing
@@ -180,9 +161,7 @@ def run_executor(executor: str, rates: list[float], duration: float,
                   f'{stalls} ticks, at most {max(late_ms):.1f} ms; stamp to receipt p50 '
                   f'{s50:.3f} ms p99 {s99:.3f} ms)', flush=True)
     finally:
-        ex.shutdown()
-        rx.destroy_node()
-        rclpy.shutdown()
+        rx.close()
         stop_node(node_proc)
     return rows
 

@@ -34,12 +34,11 @@ from node_harness import (  # noqa: E402
     REPO,
     WHEELS,
     cpu_share,
+    Receiver,
     decode_wrenches,
-    measure_rate,
     percentiles,
     ros_env,
     stop_node,
-    wait_for_node,
 )
 
 
@@ -106,11 +105,6 @@ def publisher_main(ns: str, rate: float, duration: float, out: str) -> None:
 
 
 def run_vehicle(rates: list[float], duration: float) -> list[dict[str, float]]:
-    import rclpy
-    from geometry_msgs.msg import WrenchStamped
-    from rclpy.experimental import EventsExecutor
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-
     ns = '/bench_vehicle'
     env = ros_env()
     cmd = [str(Path(sys.prefix) / 'bin' / 'tyre_node', ), '--executor', 'events',
@@ -119,25 +113,16 @@ def run_vehicle(rates: list[float], duration: float) -> list[dict[str, float]]:
                                       delete=False)   # never a pipe nobody reads
     node_proc = subprocess.Popen([*bench_node.NODE_PREFIX, *cmd, '-r', f'__ns:={ns}'],
                                  env=env, stdout=subprocess.DEVNULL, stderr=log)
-    rclpy.init()
-    rx = rclpy.create_node('bench_vehicle_receiver')
     topics = [*WHEELS, 'vehicle']
-    received: dict[str, list[tuple[bytes, int]]] = {w: [] for w in topics}
-    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-    subs = []
-    for w in topics:
-        def cb(raw: bytes, w: str = w) -> None:
-            received[w].append((raw, time.time_ns()))
-        name = f'{ns}/vehicle_wrench' if w == 'vehicle' else f'{ns}/{w}/wrench'
-        subs.append(rx.create_subscription(WrenchStamped, name, cb, qos, raw=True))
-    ex = EventsExecutor()
-    ex.add_node(rx)
+    rx = Receiver('bench_vehicle_receiver',
+                  {w: f'{ns}/vehicle_wrench' if w == 'vehicle' else f'{ns}/{w}/wrench'
+                   for w in topics})
+    received = rx.received
     rows = []
     try:
-        wait_for_node(ex, subs)
+        rx.wait_for_node()
         for rate in rates:
-            data, cpu_samples = measure_rate(ex, __file__, ns, rate, duration, env,
-                                             node_proc.pid, received)
+            data, cpu_samples = rx.measure(__file__, ns, rate, duration, env, node_proc.pid)
             index = {s: k for k, s in enumerate(data['stamps'])}
             sent, t0, t1 = data['sent'], data['start'], data['end']
             lat: list[float] = []
@@ -169,9 +154,7 @@ def run_vehicle(rates: list[float], duration: float) -> list[dict[str, float]]:
                   f'{row["cpu"]:5.1f} %  (publisher > 1 ms late {row["sender_late"]} ticks)',
                   flush=True)
     finally:
-        ex.shutdown()
-        rx.destroy_node()
-        rclpy.shutdown()
+        rx.close()
         stop_node(node_proc)
         log.close()
         print(f'  (node log: {log.name})')

@@ -141,6 +141,48 @@ def cpu_share(cpu_samples: list[tuple[int, float]], t0: int, t1: int) -> float:
             if len(inside) > 1 else float('nan'))
 
 
+class Receiver:
+    """The measuring process: rclpy initialised, node ``name`` with one reliable raw
+    ``WrenchStamped`` subscription per ``topics`` entry (key -> topic name), on an
+    EventsExecutor. ``received[key]``: (bytes, receive time [ns]) per message."""
+
+    def __init__(self, name: str, topics: dict[str, str]) -> None:
+        import rclpy
+        from geometry_msgs.msg import WrenchStamped
+        from rclpy.experimental import EventsExecutor
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        rclpy.init()
+        self.node = rclpy.create_node(name)
+        received: dict[str, list[tuple[bytes, int]]] = {key: [] for key in topics}
+        self.received = received
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.subs = []
+        for key, topic in topics.items():
+            # raw: the receiver only takes its timestamp and keeps the bytes (it shares the
+            # 2 cores, so its own work must add as little as possible); decoded after the run
+            def cb(raw: bytes, key: str = key) -> None:
+                received[key].append((raw, time.time_ns()))
+            self.subs.append(self.node.create_subscription(WrenchStamped, topic, cb, qos,
+                                                           raw=True))
+        self.ex = EventsExecutor()
+        self.ex.add_node(self.node)
+
+    def wait_for_node(self) -> None:
+        wait_for_node(self.ex, self.subs)
+
+    def measure(self, script: str, ns: str, rate: float, duration: float,
+                env: dict[str, str], node_pid: int
+                ) -> tuple[dict[str, Any], list[tuple[int, float]]]:
+        """``measure_rate`` on this receiver."""
+        return measure_rate(self.ex, script, ns, rate, duration, env, node_pid, self.received)
+
+    def close(self) -> None:
+        import rclpy
+        self.ex.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown()
+
+
 def stop_node(node_proc: subprocess.Popen[Any]) -> None:
     """SIGINT to the node; killed when it has not stopped after 10 s."""
     node_proc.send_signal(2)
