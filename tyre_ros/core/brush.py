@@ -286,6 +286,28 @@ def _scalar_or_guard(p: BrushParams, vx: float, s: float, alpha: float,
         return _invalid(Status.NON_FINITE_RESULT)
 
 
+#: Values in a ``scalar_row``: the float fields, then regime and status (as floats).
+ROW_LENGTH: Final[int] = _N_OUT
+#: ``scalar_row`` itself: what ``evaluate_brush`` computes for one sample of a small batch
+#: (``path='auto'`` up to ``SMALL_BATCH`` samples, or ``'scalar'``), for callers that
+#: evaluate wheel by wheel and pack once with ``result_from_table`` (bit for bit the same
+#: result; the inputs must be Python floats)
+scalar_row: Final = _scalar_or_guard
+
+
+def result_from_table(table: FloatArray) -> BrushResult:
+    """The ``BrushResult`` of ``ROW_LENGTH`` rows of ``scalar_row`` values (``table[k]``: the
+    k-th value of every sample, any shape), built as ``evaluate_brush``'s scalar path does."""
+    rows = list(table)
+    rows[-2] = rows[-2].astype(np.int8)
+    rows[-1] = rows[-1].astype(np.uint8)
+    result: BrushResult = _new_result(BrushResult, rows)  # without the Python-level __new__
+    return result
+
+
+_new_result: Final = tuple.__new__
+
+
 def _input_status(vx: float, s: float, alpha: float, fz: float) -> Status:
     """Why a sample is outside the input domain (first reason wins)."""
     if math.isnan(vx) or math.isnan(s) or math.isnan(alpha) or math.isnan(fz):

@@ -61,6 +61,7 @@ from typing import Any, Final, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from . import brush as _brush
 from .conventions import ALPHA_LIMIT, SLIP_LOCKED
 from .errors import TyreModelError
 from .models import ModelResult, TyreModel
@@ -473,6 +474,8 @@ class _Entry(NamedTuple):
     stiffness: StiffnessFn | None   #: brush only: the slip stiffnesses (inlined sigma)
     cx: float               #: brush only: carcass stiffnesses
     cy: float
+    small_max: int          #: the most samples the steady model's 'auto' path takes as scalar
+    mf_eval: Any = None     #: Magic Formula only: its scalar back end (``_mf_small``)
 
 
 def _model_sigma(model: TyreModel) -> _Entry:
@@ -485,13 +488,15 @@ def _model_sigma(model: TyreModel) -> _Entry:
     if model.kind == 'brush':
         p = model.brush
         entry = _Entry(_brush_sigma(p), 0.0, False, False, _brush_stiffness(p),
-                       p.carcass_stiffness_x, p.carcass_stiffness_y)
+                       p.carcass_stiffness_x, p.carcass_stiffness_y, _brush.SMALL_BATCH)
     else:
         cached = _MF_SIGMA.get(model.tyre)
         if cached is None:
             cached = _build_mf_sigma(model.tyre)
             _MF_SIGMA[model.tyre] = cached
-        entry = _Entry(cached[0], cached[1], True, cached[2], None, 0.0, 0.0)
+        from .magic_formula import SCALAR_PATH_MAX
+        entry = _Entry(cached[0], cached[1], True, cached[2], None, 0.0, 0.0,
+                       SCALAR_PATH_MAX, _mf_small(model.tyre))
     _LAST[0] = (key, entry)
     return entry
 
@@ -556,6 +561,27 @@ def _check_path(path: str) -> None:
 
 # --- the step -------------------------------------------------------------------------------
 
+def _mf_small(tyre: Any) -> Callable[[list[list[float]]], ModelResult]:
+    """``evaluate_mf(tyre, *lists, path='scalar')`` for lists of Python floats of one length
+    (vx, slip, alpha, fz, camber, pressure), without its input dispatch: the same back end
+    and fallback, so bit for bit the same result."""
+    from . import magic_formula as mfm
+    core_np, core_py, lim, guard = mfm._cores(tyre)
+    evaluate_py, evaluate_np = mfm._evaluate_py, mfm._evaluate_np
+
+    def evaluate(lists: list[list[float]]) -> ModelResult:
+        shape = (len(lists[0]),)
+        result: ModelResult
+        try:
+            result = evaluate_py(core_py, lim, guard, lists, shape, True, 'flag')
+        except (ArithmeticError, ValueError, TypeError):  # as evaluate_mf
+            arrays = [np.asarray(v, dtype=np.float64).reshape(shape) for v in lists]
+            result = evaluate_np(core_np, lim, guard, arrays, shape, True, 'flag')
+        return result
+
+    return evaluate
+
+
 def step_transient(model: TyreModel, state: TransientState, *, dt: ArrayLike, vx: ArrayLike,
                    slip: ArrayLike, alpha: ArrayLike, fz: ArrayLike,
                    camber: ArrayLike = 0.0, pressure: ArrayLike | None = None,
@@ -570,9 +596,102 @@ def step_transient(model: TyreModel, state: TransientState, *, dt: ArrayLike, vx
     ``TransientResult.transient_status``. Never raises for sample values.
     """
     _check_path(path)
-    sigma_fn, inflpres, mf, check_p, stiffness, cx, cy = _model_sigma(model)
-    press_in: Any = inflpres if pressure is None else pressure
+    entry = _model_sigma(model)
+    press_in: Any = entry.inflpres if pressure is None else pressure
     cols, shape = _columns(state, (dt, vx, slip, alpha, fz, camber, press_in))
+    n = len(cols[0])
+    # the steady model's scalar path, as TyreModel.evaluate picks it for this call shape
+    small = n > 0 and shape == (n,) and (path == 'scalar' or (path == 'auto'
+                                                              and n <= entry.small_max))
+    if small and entry.stiffness is not None:
+        return _step_brush_small(model.brush, entry, cols, n)
+    return _step_general(model, entry, cols, shape, pressure is None, small, path)
+
+
+def _step_brush_small(p: BrushParams, entry: _Entry, cols: list[list[Any]],
+                      n: int) -> tuple[TransientResult, TransientState]:
+    """``step_transient`` for the brush where ``evaluate_brush`` takes its scalar path: the
+    steady rows are computed wheel by wheel (``brush.scalar_row``) and packed once, with the
+    dynamics' own values, into one table. The same numbers as ``_step_general``."""
+    s0_l, t0_l, dt_l, vx_l, s_l, a_l, fz_l = cols[:7]
+    stiffness, cx, cy = entry.stiffness, entry.cx, entry.cy
+    assert stiffness is not None
+    row_fn = _brush.scalar_row
+    isfinite, tan, atan, exp = math.isfinite, math.tan, math.atan, math.exp
+    inf = math.inf
+    lim = ALPHA_LIMIT
+    width = _brush.ROW_LENGTH + 5
+    # per wheel: the steady row, then kappa', tan alpha', alpha', sigma_x, sigma_y
+    out: list[float] = []
+    flags: dict[int, int] = {}   # wheel -> TransientStatus, where not UPDATED
+    i = -1
+    for y, t, d, v, s, al, f in zip(s0_l, t0_l, dt_l, vx_l, s_l, a_l, fz_l, strict=True):
+        i += 1
+        # x - x is 0 for a finite x and NaN for NaN or +-inf: one test for four inputs
+        if v - v + s - s + al - al + f - f == 0.0 and s >= -1.0 and -lim < al < lim:
+            kx, ky, a = stiffness(v, y, t, f)
+            sx, sy = kx / cx, ky / cy
+            if isfinite(sx) and isfinite(sy):
+                if sx < a:
+                    sx = a
+                if sy < a:
+                    sy = a
+                if d > 0.0 and v != 0.0 and d < inf:
+                    x = abs(v) * d
+                    y = s + (y - s) * exp(-x / sx) if sx > 0.0 else s
+                    if y < -1.0:  # rounding guard: a convex combination of two valid slips
+                        y = -1.0
+                    ta = tan(al)
+                    t = ta + (t - ta) * exp(-x / sy) if sy > 0.0 else ta
+                else:
+                    flags[i] = _held_code(d)
+            else:  # NaN: a load the brush cannot take, evaluated at the kept state
+                sx = sy = _NAN
+                flags[i] = TransientStatus.HELD_INVALID_INPUT
+            ap = atan(t)
+            row = row_fn(p, float(v), float(y), ap, float(f))  # ap: a float already
+            if row[-1] and flags.get(i) != TransientStatus.HELD_INVALID_INPUT \
+                    and not isfinite(row[0]):
+                # the model is the judge of its inputs: NaN forces (a domain limit of its
+                # own) for a wheel that passed the checks above: it keeps its state
+                flags[i] = TransientStatus.HELD_INVALID_INPUT
+                y, t = s0_l[i], t0_l[i]
+                ap, sx, sy = atan(t), _NAN, _NAN
+            out += row
+            out += (y, t, ap, sx, sy)
+        else:  # the model cannot evaluate these inputs: it says why
+            flags[i] = TransientStatus.HELD_INVALID_INPUT
+            out += row_fn(p, float(v), float(s), float(al), float(f))
+            out += (y, t, atan(t), _NAN, _NAN)
+    table = np.fromiter(out, np.float64, n * width).reshape(n, width).T
+    status = np.zeros(n, dtype=np.uint8)
+    for i, code in flags.items():
+        status[i] = code
+    steady = _brush.result_from_table(table[:-5])
+    new = table[-5:-3].copy()
+    result = TransientResult(steady, table[-5], table[-3], table[-2], table[-1], status)
+    return result, _new_state(TransientState, (new[0], new[1]))
+
+
+def _held_code(d: float) -> TransientStatus:
+    """Why a valid wheel's state is kept (dt not positive and finite, or vx = 0)."""
+    if not math.isfinite(d):
+        return TransientStatus.HELD_DT_NOT_FINITE
+    if d < 0.0:
+        return TransientStatus.HELD_NEGATIVE_DT
+    if d == 0.0:
+        return TransientStatus.HELD_DT_ZERO
+    return TransientStatus.HELD_STANDSTILL
+
+
+def _step_general(model: TyreModel, entry: _Entry, cols: list[list[Any]],
+                  shape: tuple[int, ...], no_pressure: bool, small: bool,
+                  path: str) -> tuple[TransientResult, TransientState]:
+    """``step_transient`` for any model and call shape; the steady forces from
+    ``TyreModel.evaluate`` (or, for the Magic Formula's scalar path on lists of Python floats,
+    from its back end directly: the same code)."""
+    sigma_fn, check_p, stiffness, cx, cy = (entry.sigma, entry.check_p, entry.stiffness,
+                                            entry.cx, entry.cy)
     s0_l, t0_l, dt_l, vx_l, s_l, a_l, fz_l, cam_l, pr_l = cols
     n = len(s0_l)
     isfinite, tan, atan, exp = math.isfinite, math.tan, math.atan, math.exp
@@ -582,7 +701,8 @@ def step_transient(model: TyreModel, state: TransientState, *, dt: ArrayLike, vx
     eval_s: list[float] = []     # where the steady model is evaluated
     eval_a: list[float] = []
     i = -1
-    for y, t, d, v, s, al, f in zip(s0_l, t0_l, dt_l, vx_l, s_l, a_l, fz_l, strict=True):
+    for y, t, d, v, s, al, f, cam, pr in zip(s0_l, t0_l, dt_l, vx_l, s_l, a_l, fz_l, cam_l,
+                                             pr_l, strict=True):
         i += 1
         # x - x is 0 for a finite x and NaN for NaN or +-inf: one test for four inputs
         ok = v - v + s - s + al - al + f - f == 0.0 and s >= -1.0 and -lim < al < lim
@@ -598,13 +718,11 @@ def step_transient(model: TyreModel, state: TransientState, *, dt: ArrayLike, vx
                     sx = a
                 if sy < a:
                     sy = a
+        elif cam - cam + pr - pr == 0.0 and (pr > 0.0 or not check_p):
+            sx, sy, code = sigma_fn(v, y, t, f, cam, pr)
         else:
-            cam, pr = cam_l[i], pr_l[i]
-            ok = isfinite(cam) and isfinite(pr) and (pr > 0.0 or not check_p)
-            if ok:
-                sx, sy, code = sigma_fn(v, y, t, f, cam, pr)
-            else:
-                sx, sy, code = _NAN, _NAN, 2
+            ok = False
+            sx, sy, code = _NAN, _NAN, 2
         if code == 2:  # the model cannot evaluate these inputs: it says why
             flags[i] = TransientStatus.HELD_INVALID_INPUT
             ap = atan(t)
@@ -625,29 +743,28 @@ def step_transient(model: TyreModel, state: TransientState, *, dt: ArrayLike, vx
             t = ta + (t - ta) * exp(-x / sy) if sy > 0.0 else ta
             if code:
                 flags[i] = TransientStatus.STEADY_NO_RELAXATION
-        elif not isfinite(d):
-            flags[i] = TransientStatus.HELD_DT_NOT_FINITE
-        elif d < 0.0:
-            flags[i] = TransientStatus.HELD_NEGATIVE_DT
-        elif d == 0.0:
-            flags[i] = TransientStatus.HELD_DT_ZERO
         else:
-            flags[i] = TransientStatus.HELD_STANDSTILL
+            flags[i] = _held_code(d)
         ap = atan(t)
         out += (y, t, ap, sx, sy)
         eval_s.append(y)
         eval_a.append(ap)
-    pressure_arg: Any = None if pressure is None else pr_l
+    pressure_arg: Any = None if no_pressure else pr_l
     if shape == (n,):
-        steady = model.evaluate(vx=vx_l, slip=eval_s, alpha=eval_a, fz=fz_l, camber=cam_l,
-                                pressure=pressure_arg, path=path)
+        inputs = [vx_l, eval_s, eval_a, fz_l, cam_l, pr_l]
+        if small and entry.mf_eval is not None and not [
+                x for col in inputs for x in col if type(x) is not float]:
+            steady = entry.mf_eval(inputs)
+        else:
+            steady = model.evaluate(vx=vx_l, slip=eval_s, alpha=eval_a, fz=fz_l, camber=cam_l,
+                                    pressure=pressure_arg, path=path)
     else:
         def shaped(values: list[float]) -> FloatArray:
             return np.array(values, dtype=np.float64).reshape(shape)
 
         steady = model.evaluate(vx=shaped(vx_l), slip=shaped(eval_s), alpha=shaped(eval_a),
                                 fz=shaped(fz_l), camber=shaped(cam_l),
-                                pressure=None if pressure is None else shaped(pr_l),
+                                pressure=None if no_pressure else shaped(pr_l),
                                 path=path)
     model_status = steady.status
     if model_status.tobytes().strip(b'\x00'):  # any non-zero status (cheapest test)
