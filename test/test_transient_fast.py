@@ -277,3 +277,16 @@ def test_held_codes_are_the_reference_s(models: dict[str, TyreModel]) -> None:
                                                 **cases[0]})[0].transient_status.tolist())
     assert codes == {TransientStatus.HELD_DT_ZERO, TransientStatus.HELD_NEGATIVE_DT,
                      TransientStatus.HELD_DT_NOT_FINITE, TransientStatus.HELD_STANDSTILL}
+
+
+def test_bound_scalar_row_is_the_scalar_path() -> None:
+    """``brush.scalar_row_fn`` (the bound copy of ``_scalar``) row for row, bit for bit."""
+    from tyre_ros.core import brush
+
+    rng = random.Random(7)
+    for params in (BrushParams(), BrushParams(mu_speed_decay=0.0, cpy_load_gradient=0.0)):
+        row = brush.scalar_row_fn(params)
+        for _ in range(3000):
+            args = tuple(float(_value(rng, key)) for key in ('vx', 'slip', 'alpha', 'fz'))
+            assert _same(row(*args), brush._scalar(params, *args)), args
+            assert _same(row(*args), brush.scalar_row(params, *args)), args

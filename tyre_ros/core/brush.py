@@ -27,7 +27,7 @@ forces.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Final, NamedTuple
 
@@ -201,7 +201,9 @@ def _invalid(code: Status) -> tuple[float, ...]:
 
 
 def _scalar(p: BrushParams, vx: float, s: float, alpha: float, fz: float) -> tuple[float, ...]:
-    """One sample; returns the float fields in ``_FLOAT_FIELDS`` order, regime, status."""
+    """One sample; returns the float fields in ``_FLOAT_FIELDS`` order, regime, status.
+
+    ``scalar_row_fn`` is this function with the parameters bound: change both together."""
     # the input domain in one test (comparisons are False for NaN, so NaN and inf fail it)
     if not (abs(vx) <= VX_MAX and SLIP_LOCKED <= s <= SLIP_MAX and abs(alpha) < ALPHA_LIMIT
             and -_INF < fz <= FZ_MAX):
@@ -293,6 +295,112 @@ ROW_LENGTH: Final[int] = _N_OUT
 #: evaluate wheel by wheel and pack once with ``result_from_table`` (bit for bit the same
 #: result; the inputs must be Python floats)
 scalar_row: Final = _scalar_or_guard
+
+
+def scalar_row_fn(p: BrushParams) -> Callable[[float, float, float, float], tuple[float, ...]]:
+    """``scalar_row`` with the parameters bound (the hot path of a caller that evaluates
+    wheel by wheel): ``_scalar``'s statements with its parameter, constant and ``math``
+    look-ups made once, so bit for bit the same row. A change to ``_scalar`` must be made
+    here too (``test_transient_fast`` compares the two through ``step_transient``)."""
+    cpx = p.cpx
+    cpy0 = p.cpy0
+    cpy_load_gradient = p.cpy_load_gradient
+    cpy_reference_load = p.cpy_reference_load
+    mu_load_gradient = p.mu_load_gradient
+    mu_reference_load = p.mu_reference_load
+    mu_speed_decay = p.mu_speed_decay
+    mu_x0 = p.mu_x0
+    mu_y0 = p.mu_y0
+    unloaded_radius = p.unloaded_radius
+    vertical_stiffness = p.vertical_stiffness
+    tan, sqrt, atan2, isfinite = math.tan, math.sqrt, math.atan2, math.isfinite
+    vx_max, slip_locked, slip_max, alpha_limit, fz_max, inf = (
+        VX_MAX, SLIP_LOCKED, SLIP_MAX, ALPHA_LIMIT, FZ_MAX, _INF)
+    total, partial = float(Regime.TOTAL_SLIDING), float(Regime.PARTIAL_SLIDING)
+    rolling, airborne, ok = float(Regime.ROLLING), float(Regime.AIRBORNE), float(Status.OK)
+    invalid_non_finite_result = _invalid(Status.NON_FINITE_RESULT)
+    invalid_load_beyond_model = _invalid(Status.LOAD_BEYOND_MODEL)
+    invalid_stiffness_not_positive = _invalid(Status.STIFFNESS_NOT_POSITIVE)
+    invalid_friction_not_positive = _invalid(Status.FRICTION_NOT_POSITIVE)
+
+    def row(vx: float, s: float, alpha: float, fz: float) -> tuple[float, ...]:
+        try:
+            # the input domain in one test (comparisons are False for NaN, so NaN and inf fail it)
+            if not (abs(vx) <= vx_max and slip_locked <= s <= slip_max and abs(alpha) < alpha_limit
+                    and -inf < fz <= fz_max):
+                return _invalid(_input_status(vx, s, alpha, fz))
+            fzl = fz if fz > 0.0 else 0.0  # an airborne wheel carries no load
+            ta = tan(alpha)
+            # the norms as the vector path computes them (sqrt of the sum of squares, not hypot):
+            # the quantities the status depends on (mu, Cpy, deflection) are then the same numbers
+            # in both paths, up to the ulps of libm's tan against numpy's
+            vs_norm = sqrt(s * s + ta * ta)
+            vs = abs(vx) * vs_norm
+            if vs_norm > 0.0:
+                cos_b, sin_b = s / vs_norm, ta / vs_norm
+            else:
+                cos_b, sin_b = 1.0, 0.0
+            beta = atan2(ta, s)
+            dmu = mu_load_gradient * (fzl - mu_reference_load)
+            cpy = cpy0 + cpy_load_gradient * (fzl - cpy_reference_load)
+            gx = cpx * s
+            gy = cpy * ta
+            th_norm = sqrt(gx * gx + gy * gy)
+            if th_norm > 0.0:
+                cos_t, sin_t = gx / th_norm, gy / th_norm
+            else:
+                cos_t, sin_t = 1.0, 0.0
+            theta = atan2(gy, gx)
+            cx_, cy_ = mu_x0 * cos_t, mu_y0 * sin_t
+            mu_adh = sqrt(cx_ * cx_ + cy_ * cy_) + dmu
+            cx_, cy_ = mu_x0 * cos_b, mu_y0 * sin_b
+            mu_sl = sqrt(cx_ * cx_ + cy_ * cy_) / (1.0 + mu_speed_decay * vs) + dmu
+            if fz <= 0.0:
+                if not isfinite(mu_adh + mu_sl + vs + cpy + theta + beta):  # the last guard
+                    return invalid_non_finite_result
+                return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, mu_adh, mu_sl, vs, cpy, theta, beta, 0.0,
+                        airborne, ok)
+            dz = fz / vertical_stiffness
+            r0 = unloaded_radius
+            if dz >= r0:
+                return invalid_load_beyond_model
+            if cpy <= 0.0:
+                return invalid_stiffness_not_positive
+            if mu_adh <= 0.0 or mu_sl <= 0.0:
+                return invalid_friction_not_positive
+            a2 = dz * (2.0 * r0 - dz)
+            a = sqrt(a2)
+            onep = 1.0 + s
+            h = 3.0 * mu_adh * fz * onep
+            # xi = xt/a (27); total sliding (28) where it reaches 1; h = 0 only for a locked wheel
+            xi = min(4.0 * a2 * th_norm / h - 1.0, 1.0) if h > 0.0 else 1.0
+            if xi >= 1.0:
+                regime = total
+            else:
+                regime = partial if th_norm > 0.0 else rolling
+            inv_onep = 1.0 / onep if onep > 0.0 else 1.0  # the adhesion terms vanish where s = -1
+            sx, sy = s * inv_onep, ta * inv_onep
+            one_m = 1.0 - xi
+            one_p = 1.0 + xi
+            k_adh = 0.5 * a2 * one_m * one_m
+            f_sl = mu_sl * fz * 0.25 * one_p * one_p * (2.0 - xi)
+            fx = cpx * k_adh * sx + f_sl * cos_b
+            fy = -(cpy * k_adh * sy + f_sl * sin_b)
+            mz = -(cpy * a2 * a * one_m * one_m * (1.0 + 2.0 * xi) / 6.0 * sy
+                   - 0.1875 * mu_sl * fz * a * (one_m * one_p) ** 2 * sin_b)
+            used = sqrt(fx * fx + fy * fy) / fz
+            xt = xi * a
+            frac = 0.5 * one_m
+            # the last guard: every output finite (a sum of finite outputs cannot overflow here)
+            if not isfinite(fx + fy + mz + a + xt + frac + mu_adh + mu_sl + vs + cpy + theta
+                                 + beta + used):
+                return invalid_non_finite_result
+            return (fx, fy, mz, a, xt, frac, mu_adh, mu_sl, vs, cpy, theta, beta, used,
+                    regime, ok)
+        except ArithmeticError:  # as scalar_row
+            return invalid_non_finite_result
+
+    return row
 
 
 def result_from_table(table: FloatArray) -> BrushResult:

@@ -476,6 +476,7 @@ class _Entry(NamedTuple):
     cy: float
     small_max: int          #: the most samples the steady model's 'auto' path takes as scalar
     mf_eval: Any = None     #: Magic Formula only: its scalar back end (``_mf_small``)
+    row: Any = None         #: brush only: ``brush.scalar_row_fn`` of its parameters
 
 
 def _model_sigma(model: TyreModel) -> _Entry:
@@ -488,7 +489,8 @@ def _model_sigma(model: TyreModel) -> _Entry:
     if model.kind == 'brush':
         p = model.brush
         entry = _Entry(_brush_sigma(p), 0.0, False, False, _brush_stiffness(p),
-                       p.carcass_stiffness_x, p.carcass_stiffness_y, _brush.SMALL_BATCH)
+                       p.carcass_stiffness_x, p.carcass_stiffness_y, _brush.SMALL_BATCH,
+                       row=_brush.scalar_row_fn(p))
     else:
         cached = _MF_SIGMA.get(model.tyre)
         if cached is None:
@@ -604,19 +606,19 @@ def step_transient(model: TyreModel, state: TransientState, *, dt: ArrayLike, vx
     small = n > 0 and shape == (n,) and (path == 'scalar' or (path == 'auto'
                                                               and n <= entry.small_max))
     if small and entry.stiffness is not None:
-        return _step_brush_small(model.brush, entry, cols, n)
+        return _step_brush_small(entry, cols, n)
     return _step_general(model, entry, cols, shape, pressure is None, small, path)
 
 
-def _step_brush_small(p: BrushParams, entry: _Entry, cols: list[list[Any]],
+def _step_brush_small(entry: _Entry, cols: list[list[Any]],
                       n: int) -> tuple[TransientResult, TransientState]:
     """``step_transient`` for the brush where ``evaluate_brush`` takes its scalar path: the
-    steady rows are computed wheel by wheel (``brush.scalar_row``) and packed once, with the
+    steady rows are computed wheel by wheel (``brush.scalar_row_fn``) and packed once, with the
     dynamics' own values, into one table. The same numbers as ``_step_general``."""
     s0_l, t0_l, dt_l, vx_l, s_l, a_l, fz_l = cols[:7]
     stiffness, cx, cy = entry.stiffness, entry.cx, entry.cy
     assert stiffness is not None
-    row_fn = _brush.scalar_row
+    row_fn = entry.row
     isfinite, tan, atan, exp = math.isfinite, math.tan, math.atan, math.exp
     inf = math.inf
     lim = ALPHA_LIMIT
@@ -649,7 +651,7 @@ def _step_brush_small(p: BrushParams, entry: _Entry, cols: list[list[Any]],
                 sx = sy = _NAN
                 flags[i] = TransientStatus.HELD_INVALID_INPUT
             ap = atan(t)
-            row = row_fn(p, float(v), float(y), ap, float(f))  # ap: a float already
+            row = row_fn(float(v), float(y), ap, float(f))  # ap: a float already
             if row[-1] and flags.get(i) != TransientStatus.HELD_INVALID_INPUT \
                     and not isfinite(row[0]):
                 # the model is the judge of its inputs: NaN forces (a domain limit of its
@@ -661,7 +663,7 @@ def _step_brush_small(p: BrushParams, entry: _Entry, cols: list[list[Any]],
             out += (y, t, ap, sx, sy)
         else:  # the model cannot evaluate these inputs: it says why
             flags[i] = TransientStatus.HELD_INVALID_INPUT
-            out += row_fn(p, float(v), float(s), float(al), float(f))
+            out += row_fn(float(v), float(s), float(al), float(f))
             out += (y, t, atan(t), _NAN, _NAN)
     table = np.fromiter(out, np.float64, n * width).reshape(n, width).T
     status = np.zeros(n, dtype=np.uint8)
@@ -752,7 +754,7 @@ def _step_general(model: TyreModel, entry: _Entry, cols: list[list[Any]],
     pressure_arg: Any = None if no_pressure else pr_l
     if shape == (n,):
         inputs = [vx_l, eval_s, eval_a, fz_l, cam_l, pr_l]
-        if small and entry.mf_eval is not None and not [
+        if small and entry.mf_eval is not None and not [  # evaluate_mf's own fast case
                 x for col in inputs for x in col if type(x) is not float]:
             steady = entry.mf_eval(inputs)
         else:
@@ -775,7 +777,7 @@ def _step_general(model: TyreModel, entry: _Entry, cols: list[list[Any]],
             if flags.get(i) != TransientStatus.HELD_INVALID_INPUT and not isfinite(fx_flat[i]):
                 flags[i] = TransientStatus.HELD_INVALID_INPUT
                 out[5 * i:5 * i + 5] = (s0_l[i], t0_l[i], atan(t0_l[i]), _NAN, _NAN)
-    table = np.array(out, dtype=np.float64).reshape(n, 5).T
+    table = np.fromiter(out, np.float64, 5 * n).reshape(n, 5).T
     status = np.zeros(n, dtype=np.uint8)
     for i, code in flags.items():
         status[i] = code
