@@ -280,7 +280,9 @@ def test_held_codes_are_the_reference_s(models: dict[str, TyreModel]) -> None:
 
 
 def test_bound_scalar_row_is_the_scalar_path() -> None:
-    """``brush.scalar_row_fn`` (the bound copy of ``_scalar``) row for row, bit for bit."""
+    """``brush._scalar`` and ``brush.scalar_row`` are ``scalar_row_fn`` of their parameters,
+    row for row, bit for bit (the equations are written once, in ``scalar_row_fn``; the
+    scalar path is held to an independent numerical integration in ``test_brush``)."""
     from tyre_ros.core import brush
 
     rng = random.Random(7)

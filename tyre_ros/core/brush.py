@@ -176,12 +176,14 @@ def _small_rows(params: BrushParams, cols: Sequence[list[float]],
                 shape: tuple[int, ...]) -> BrushResult:
     """The scalar path over equal-length lists of samples."""
     n = len(cols[0])
-    try:
-        rows = [_scalar(params, float(v), float(s), float(a), float(f))
-                for v, s, a, f in zip(*cols, strict=True)]
-    except ArithmeticError:  # parameters set beyond the schema (a division by zero): the
-        rows = [_scalar_or_guard(params, float(v), float(s), float(a), float(f))  # guard
-                for v, s, a, f in zip(*cols, strict=True)]
+    key, row = _ROW_FN
+    if key is not params:
+        row = scalar_row_fn(params)
+        _set_row_fn(params, row)
+    # (the row function turns Python's arithmetic exceptions, e.g. a division by zero with
+    # parameters set beyond the schema, into NON_FINITE_RESULT rows)
+    rows = [row(float(v), float(s), float(a), float(f))
+            for v, s, a, f in zip(*cols, strict=True)]
     table = np.array(rows, dtype=np.float64).reshape(n, _N_OUT).T
     if shape != (n,):
         table = table.reshape((_N_OUT, *shape))
@@ -194,6 +196,9 @@ def _small_rows(params: BrushParams, cols: Sequence[list[float]],
 _N_OUT: Final[int] = len(_FLOAT_FIELDS) + 2
 _INVALID_ROW: Final[tuple[float, ...]] = (_NAN,) * len(_FLOAT_FIELDS)
 _INF: Final[float] = math.inf
+#: the last parameter set's bound row function (see ``_scalar``)
+_ROW_FN: tuple[object, Callable[[float, float, float, float], tuple[float, ...]]] = (
+    None, lambda vx, s, alpha, fz: ())
 
 
 def _invalid(code: Status) -> tuple[float, ...]:
@@ -203,79 +208,19 @@ def _invalid(code: Status) -> tuple[float, ...]:
 def _scalar(p: BrushParams, vx: float, s: float, alpha: float, fz: float) -> tuple[float, ...]:
     """One sample; returns the float fields in ``_FLOAT_FIELDS`` order, regime, status.
 
-    ``scalar_row_fn`` is this function with the parameters bound: change both together."""
-    # the input domain in one test (comparisons are False for NaN, so NaN and inf fail it)
-    if not (abs(vx) <= VX_MAX and SLIP_LOCKED <= s <= SLIP_MAX and abs(alpha) < ALPHA_LIMIT
-            and -_INF < fz <= FZ_MAX):
-        return _invalid(_input_status(vx, s, alpha, fz))
-    fzl = fz if fz > 0.0 else 0.0  # an airborne wheel carries no load
-    ta = math.tan(alpha)
-    # the norms as the vector path computes them (sqrt of the sum of squares, not hypot):
-    # the quantities the status depends on (mu, Cpy, deflection) are then the same numbers
-    # in both paths, up to the ulps of libm's tan against numpy's
-    vs_norm = math.sqrt(s * s + ta * ta)
-    vs = abs(vx) * vs_norm
-    if vs_norm > 0.0:
-        cos_b, sin_b = s / vs_norm, ta / vs_norm
-    else:
-        cos_b, sin_b = 1.0, 0.0
-    beta = math.atan2(ta, s)
-    dmu = p.mu_load_gradient * (fzl - p.mu_reference_load)
-    cpy = p.cpy0 + p.cpy_load_gradient * (fzl - p.cpy_reference_load)
-    gx = p.cpx * s
-    gy = cpy * ta
-    th_norm = math.sqrt(gx * gx + gy * gy)
-    if th_norm > 0.0:
-        cos_t, sin_t = gx / th_norm, gy / th_norm
-    else:
-        cos_t, sin_t = 1.0, 0.0
-    theta = math.atan2(gy, gx)
-    cx_, cy_ = p.mu_x0 * cos_t, p.mu_y0 * sin_t
-    mu_adh = math.sqrt(cx_ * cx_ + cy_ * cy_) + dmu
-    cx_, cy_ = p.mu_x0 * cos_b, p.mu_y0 * sin_b
-    mu_sl = math.sqrt(cx_ * cx_ + cy_ * cy_) / (1.0 + p.mu_speed_decay * vs) + dmu
-    if fz <= 0.0:
-        if not math.isfinite(mu_adh + mu_sl + vs + cpy + theta + beta):  # the last guard
-            return _invalid(Status.NON_FINITE_RESULT)
-        return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, mu_adh, mu_sl, vs, cpy, theta, beta, 0.0,
-                float(Regime.AIRBORNE), float(Status.OK))
-    dz = fz / p.vertical_stiffness
-    r0 = p.unloaded_radius
-    if dz >= r0:
-        return _invalid(Status.LOAD_BEYOND_MODEL)
-    if cpy <= 0.0:
-        return _invalid(Status.STIFFNESS_NOT_POSITIVE)
-    if mu_adh <= 0.0 or mu_sl <= 0.0:
-        return _invalid(Status.FRICTION_NOT_POSITIVE)
-    a2 = dz * (2.0 * r0 - dz)
-    a = math.sqrt(a2)
-    onep = 1.0 + s
-    h = 3.0 * mu_adh * fz * onep
-    # xi = xt/a (27); total sliding (28) where it reaches 1; h = 0 only for a locked wheel
-    xi = min(4.0 * a2 * th_norm / h - 1.0, 1.0) if h > 0.0 else 1.0
-    if xi >= 1.0:
-        regime = Regime.TOTAL_SLIDING
-    else:
-        regime = Regime.PARTIAL_SLIDING if th_norm > 0.0 else Regime.ROLLING
-    inv_onep = 1.0 / onep if onep > 0.0 else 1.0  # the adhesion terms vanish where s = -1
-    sx, sy = s * inv_onep, ta * inv_onep
-    one_m = 1.0 - xi
-    one_p = 1.0 + xi
-    k_adh = 0.5 * a2 * one_m * one_m
-    f_sl = mu_sl * fz * 0.25 * one_p * one_p * (2.0 - xi)
-    fx = p.cpx * k_adh * sx + f_sl * cos_b
-    fy = -(cpy * k_adh * sy + f_sl * sin_b)
-    mz = -(cpy * a2 * a * one_m * one_m * (1.0 + 2.0 * xi) / 6.0 * sy
-           - 0.1875 * mu_sl * fz * a * (one_m * one_p) ** 2 * sin_b)
-    used = math.sqrt(fx * fx + fy * fy) / fz
-    xt = xi * a
-    frac = 0.5 * one_m
-    # the last guard: every output finite (a sum of finite outputs cannot overflow here)
-    if not math.isfinite(fx + fy + mz + a + xt + frac + mu_adh + mu_sl + vs + cpy + theta
-                         + beta + used):
-        return _invalid(Status.NON_FINITE_RESULT)
-    return (fx, fy, mz, a, xt, frac, mu_adh, mu_sl, vs, cpy, theta, beta, used,
-            float(regime), float(Status.OK))
+    The equations are written once, in ``scalar_row_fn`` (parameters bound); this is that
+    function for ``p``, built once per parameter set (the last one is kept)."""
+    key, row = _ROW_FN
+    if key is not p:
+        row = scalar_row_fn(p)
+        _set_row_fn(p, row)
+    return row(vx, s, alpha, fz)
+
+
+def _set_row_fn(p: BrushParams, row: Callable[[float, float, float, float],
+                                              tuple[float, ...]]) -> None:
+    global _ROW_FN
+    _ROW_FN = (p, row)  # one assignment: a reader sees the old pair or the new one
 
 
 def _scalar_or_guard(p: BrushParams, vx: float, s: float, alpha: float,
@@ -300,8 +245,8 @@ scalar_row: Final = _scalar_or_guard
 def scalar_row_fn(p: BrushParams) -> Callable[[float, float, float, float], tuple[float, ...]]:
     """``scalar_row`` with the parameters bound (the hot path of a caller that evaluates
     wheel by wheel): ``_scalar``'s statements with its parameter, constant and ``math``
-    look-ups made once, so bit for bit the same row. A change to ``_scalar`` must be made
-    here too (``test_transient_fast`` compares the two through ``step_transient``)."""
+    look-ups made once. This is where the scalar path's equations are written: ``_scalar``
+    (every small batch) calls it, and ``core/brush_exact.py`` mirrors it on arrays."""
     cpx = p.cpx
     cpy0 = p.cpy0
     cpy_load_gradient = p.cpy_load_gradient

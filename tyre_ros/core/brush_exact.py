@@ -3,7 +3,7 @@
 ``evaluate_brush(path='scalar')`` is what the node computes for its small live batches: a
 Python loop of ``math`` calls, a few microseconds a sample. ``evaluate_scalar_exact`` gives
 the same float64 values, regimes and statuses for any number of samples at once: every
-operation of ``brush._scalar`` in the same order and association, the arithmetic (``+ - *
+operation of ``brush.scalar_row_fn`` in the same order and association, the arithmetic (``+ - *
 /``, ``sqrt``, ``abs``, comparisons: IEEE-754, correctly rounded, the same in numpy as in
 Python) on arrays, and the library calls whose results numpy would not reproduce
 (``math.tan``, ``math.atan2``, ``x ** 2``) through the very same functions per element
@@ -13,7 +13,7 @@ path's order (input domain, airborne, load, stiffness, friction, last guard).
 
 Where the scalar path would raise a Python arithmetic error (parameters set beyond the
 schema: a division by zero, an overflowing power), this returns None and the caller uses
-the scalar path. It mirrors ``brush._scalar`` line by line: a change there must be made
+the scalar path. It mirrors ``brush.scalar_row_fn`` line by line: a change there must be made
 here too; ``test/test_brush_exact.py`` holds the two equal bit for bit (hostile inputs,
 schema-extreme parameters) and fails on any divergence.
 """
