@@ -86,6 +86,24 @@ def test_align_equals_input_sync(s: dict, policy: str) -> None:
     assert mine == reference(policy, s)
 
 
+def test_align_when_no_input_is_waited_for() -> None:
+    """Every input never stale (timeout 0) or a constant: ``all_inputs`` then samples at each
+    fresh event, as ``InputSync`` does (this looped forever before: hypothesis found it)."""
+    events = [(0, 0, 0.0, 0), (0, 1, 0.0, 0), (0, 3, 3000.0, 0), (0, 0, 1.0, 5),
+              (0, 3, 3500.0, 9), (0, 1, -0.5, 9), (0, 0, 2.0, 20000)]
+    s = dict(n_wheels=1, events=events, default=0.0005,
+             own={'speed': 0.0, 'slip': 0.0, 'fz': 0.0}, constants={(0, 2): 0.01},
+             ticks=[], tick_t=[])
+    w, k, v, t = stream_columns(events)
+    got = align('all_inputs', 1, w, k, v, t, timeouts_ns(s['default'], s['own']),
+                constants=s['constants'])
+    mine = [(int(p), int(wh), int(tt), tuple(float(x) for x in row))
+            for p, wh, tt, row in zip(got.position, got.wheel, got.t_ns, got.values,
+                                      strict=True)]
+    assert mine == reference('all_inputs', s)
+    assert [p for p, *_ in mine] == [2, 3, 4, 5, 6]
+
+
 def test_align_four_inputs_a_tick() -> None:
     """The producer's usual pattern: one sample per tick, from that tick's values."""
     events = [(0, k, float(i * 10 + k), i * 1000 + k) for i in range(5) for k in range(4)]

@@ -196,7 +196,10 @@ def _feed_wheel(policy: str, mine: IntArray, n_ev: IntArray, v_ev: FloatArray, t
         return mine[keep], when[keep], values[keep]
     # all_inputs: chase the chain of samples through next-sample pointers (local indices)
     local = np.arange(m, dtype=np.int64)
-    ready = np.zeros(m, dtype=np.int64)          # r(o): all refreshed by this local index
+    # r(o): the first local index at which every waited-for input has been refreshed since o;
+    # at least o + 1 (an event gives one sample at most; without a waited-for input, every
+    # input has a timeout of 0 or is a constant, and the next fresh event is the next sample)
+    ready = local + 1
     for k in inp.needed:
         if not tmo[k]:
             continue                              # received once is enough (fresh checks it)
