@@ -40,7 +40,10 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[NodeProcess,
     params_file = workdir / 'int_params.yaml'
     params_file.write_text(yaml.safe_dump(doc))
     assert 'mu_x0: 1\n' in params_file.read_text()
-    proc = NodeProcess(workdir, NS, params_file=params_file)
+    # reliable inputs: a test here waits for the wrench of one message, which a best-effort
+    # subscription may lose on a loaded machine (seen once under two benchmark jobs)
+    proc = NodeProcess(workdir, NS, params_file=params_file,
+                       extra=['-p', 'qos.reliability:=reliable'])
     tester = Tester()
     try:
         tester.publishers(NS, ['fl'])
