@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import random
+
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -173,3 +175,52 @@ def test_all_inputs_a_duplicated_input_pairs_with_the_next_tick_until_it_is_stal
     out = feed_tick(sync, 'w', 1, 700 * MS)
     assert [s.fz for s in out] == [tick_values(1)['fz']]
     assert sync.wheels['w'].withheld_stale == 1
+
+
+# --- TickSlots: publish_on timer, from the timer and from the input path -----------------
+
+def test_tick_slots_timer_with_jitter_ticks_once_a_period() -> None:
+    from tyre_ros.core.sync import TickSlots
+    rng = random.Random(3)
+    period = 10_000_000
+    slots = TickSlots(period, 0)
+    calls = [k * period + int(rng.uniform(-0.45, 0.45) * period) for k in range(1, 1001)]
+    assert sum(slots.from_timer(t) for t in calls) == 1000
+
+
+def test_tick_slots_inputs_and_timer_together_never_tick_twice_a_period() -> None:
+    from tyre_ros.core.sync import TickSlots
+    rng = random.Random(4)
+    period = 10_000_000
+    slots = TickSlots(period, 0)
+    events = [(k * period + int(rng.uniform(-0.3, 0.3) * period), 'timer')
+              for k in range(1, 501)]
+    events += [(int(rng.uniform(0, 500.5 * period)), 'input') for _ in range(20_000)]
+    ticks = [t for t, kind in sorted(events)
+             if (slots.from_timer(t) if kind == 'timer' else slots.from_input(t))]
+    assert 499 <= len(ticks) <= 501
+    gaps = [b - a for a, b in zip(ticks, ticks[1:], strict=False)]
+    assert min(gaps) > 0.2 * period and max(gaps) < 1.8 * period
+
+
+def test_tick_slots_from_inputs_alone_keep_the_rate_and_skip_missed_slots() -> None:
+    """A flood holds the timer back: the inputs tick once a passed slot; after 5 silent
+    periods one tick, not five."""
+    from tyre_ros.core.sync import TickSlots
+    period = 10_000_000
+    slots = TickSlots(period, 0)
+    assert sum(slots.from_input(t) for t in range(1, 200 * period, period // 7)) == 199
+    assert slots.from_input(206 * period) is True
+    assert not any(slots.from_input(206 * period + d) for d in range(1, period, 1000))
+
+
+def test_tick_slots_time_going_back_starts_a_new_grid() -> None:
+    from tyre_ros.core.sync import TickSlots
+    period = 10_000_000
+    slots = TickSlots(period, 10 * period)
+    assert slots.from_timer(11 * period) and not slots.from_timer(11 * period + 1)
+    assert slots.from_input(3 * period)                 # back: a tick, and a grid from here
+    assert not slots.from_input(3 * period + period - 1)
+    assert slots.from_input(4 * period)
+    with pytest.raises(ValueError, match='period'):
+        TickSlots(0, 0)

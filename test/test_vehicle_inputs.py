@@ -468,7 +468,8 @@ def test_in_process_recording_replays_bit_for_bit(policy: str, dynamics: str, mo
     """A node in this process, recording, fed vehicle messages with jittered receive times,
     a gap longer than the timeouts, a joint missing for a while, a latched IMU, a camber
     published once (fl, ``timeout.camber: 0``) and one published every tick (fr) (timer
-    mode: ticks called by the test); the replay reproduces every wrench and vehicle wrench."""
+    mode: the timer's callback called by the test, and ticks from the input path when a
+    period has passed); the replay reproduces every wrench and vehicle wrench."""
     import time
 
     from tyre_ros.bag import open_bag
@@ -512,7 +513,7 @@ def test_in_process_recording_replays_bit_for_bit(policy: str, dynamics: str, mo
             (front._on_odom if second is raw_o else front._on_joint_states)(second)
             if policy == 'timer' and k % 2:
                 clock[0] += 100_000
-                node._on_tick()
+                node._on_timer()     # the timer's callback; the inputs tick too when due
     finally:
         node.close()
         node.destroy_node()

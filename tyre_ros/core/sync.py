@@ -242,3 +242,46 @@ class InputSync:
         w.outputs += 1
         v = w.value
         return Sample(w.name, t_ns, v['speed'], v['slip'], v['alpha'], v['fz'], v['camber'])
+
+
+class TickSlots:
+    """When a ``publish_on: timer`` computation is due: at most one per slot of the period
+    grid ``start_ns + k * period_ns``.
+
+    The node asks from two places. Its timer (``from_timer``) takes the *nearest* slot, so
+    a timer that fires a little early or late still ticks exactly once a period. Its input
+    path (``from_input``) takes a slot once it has *passed*: under an input flood the
+    EventsExecutor's timer waits behind the whole backlog (it needs two trips through the
+    one FIFO queue), and the input path keeps the rate. Slots missed while nobody asked are
+    skipped, not made up in a burst (as a late timer does). If the clock goes back (a
+    replayed ``/clock`` restarting) the grid starts again from there, with a tick.
+    """
+
+    def __init__(self, period_ns: int, start_ns: int) -> None:
+        if period_ns <= 0:
+            raise ValueError(f'tick period {period_ns!r} ns must be > 0')
+        self.period_ns: Final[int] = int(period_ns)
+        self._start_ns = int(start_ns)
+        self._slot = 0          #: the last slot ticked (0: the start itself)
+        self._last_ns = int(start_ns)
+
+    def from_timer(self, now_ns: int) -> bool:
+        """True when the timer's call at ``now_ns`` should tick."""
+        return self._take(now_ns, (now_ns - self._start_ns + self.period_ns // 2)
+                          // self.period_ns)
+
+    def from_input(self, now_ns: int) -> bool:
+        """True when a slot has passed since the last tick (an input at ``now_ns``)."""
+        return self._take(now_ns, (now_ns - self._start_ns) // self.period_ns)
+
+    def _take(self, now_ns: int, slot: int) -> bool:
+        if now_ns < self._last_ns:        # time went back: a new grid from now
+            self._start_ns = now_ns
+            self._slot = 0
+            self._last_ns = now_ns
+            return True
+        if slot <= self._slot:
+            return False
+        self._slot = slot
+        self._last_ns = now_ns
+        return True

@@ -54,7 +54,7 @@ from tyre_ros.core.conventions import wrench_fz
 from tyre_ros.core.dynamics_state import WheelDynamics
 from tyre_ros.core.errors import TyreModelError
 from tyre_ros.core.models import ModelResult, TyreModel
-from tyre_ros.core.sync import ALL_INPUTS, InputSync, Sample
+from tyre_ros.core.sync import ALL_INPUTS, InputSync, Sample, TickSlots
 from tyre_ros.node import ros_params
 from tyre_ros.node.diagnostics import (
     ReportClock,
@@ -214,8 +214,13 @@ class TyreNode(Node):
         self._duplicate_timer: Any = self.create_timer(DUPLICATE_CHECK_DELAY,
                                                        self._check_duplicate_name)
         self._tick_timer = None
+        #: publish_on: timer: one computation a period, from the timer or, when a flood
+        #: holds the timer back, from the input path (see TickSlots)
+        self._ticks: TickSlots | None = None
         if values['publish_on'] == 'timer':
-            self._tick_timer = self.create_timer(1.0 / float(values['rate_hz']), self._on_tick)
+            period = 1.0 / float(values['rate_hz'])
+            self._ticks = TickSlots(round(period * 1e9), self._now_ns())
+            self._tick_timer = self.create_timer(period, self._on_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._warn_unknown_parameters()
         self.get_logger().info(
@@ -278,8 +283,17 @@ class TyreNode(Node):
         sample = self._sync.feed(wheel, name, value, t_ns)
         if sample is not None:
             self._compute((sample,))  # looks at the report clock itself
-        elif time.monotonic_ns() >= self._report.due_ns:  # timers starve under a flood
-            self._publish_diagnostics()
+        else:
+            ticks = self._ticks
+            if ticks is not None and ticks.from_input(t_ns):   # the timer waits in a flood
+                self._on_tick()
+            elif time.monotonic_ns() >= self._report.due_ns:  # timers starve under a flood
+                self._publish_diagnostics()
+
+    def _on_timer(self) -> None:
+        ticks = self._ticks
+        if ticks is not None and ticks.from_timer(self._now_ns()):
+            self._on_tick()
 
     def _on_tick(self) -> None:
         if self._vehicle is not None:

@@ -227,9 +227,13 @@ class VehicleFrontEnd:
             recorder.on_input(self.topic_names[name], raw, t_ns)
         return t_ns
 
-    def _report_if_due(self) -> None:
-        """As the node's own input path: /diagnostics from here when due (timers starve
-        under an input flood)."""
+    def _after_input(self) -> None:
+        """As the node's own input path: the ``publish_on: timer`` computation and
+        /diagnostics from here when due (timers starve under an input flood)."""
+        ticks = getattr(self.node, '_ticks', None)
+        if ticks is not None and ticks.from_input(self.node._now_ns()):
+            self.node._on_tick()
+            return
         report = getattr(self.node, '_report', None)
         if report is not None and time.monotonic_ns() >= report.due_ns:
             self.node._publish_diagnostics()
@@ -257,7 +261,7 @@ class VehicleFrontEnd:
         trigger = self.sync.feed_odom(m.stamp_ns, m.vx, m.vy, m.yaw_rate, t_ns)
         if trigger is not None:
             self.compute(trigger)
-        self._report_if_due()
+        self._after_input()
 
     def _on_joint_states(self, raw: bytes) -> None:
         t_ns = self._receive('joint_states', raw)
@@ -269,7 +273,7 @@ class VehicleFrontEnd:
         trigger = self.sync.feed_joints(m.stamp_ns, m.names, m.position, m.velocity, t_ns)
         if trigger is not None:
             self.compute(trigger)
-        self._report_if_due()
+        self._after_input()
 
     def _on_imu(self, raw: bytes) -> None:
         t_ns = self._receive('imu', raw)
@@ -279,7 +283,7 @@ class VehicleFrontEnd:
             self._bad('imu', exc)
             return
         self.sync.feed_imu(m.stamp_ns, m.ax, m.ay, t_ns)
-        self._report_if_due()
+        self._after_input()
 
     def _on_camber(self, index: int, key: str, raw: bytes) -> None:
         t_ns = self._receive(key, raw)
@@ -290,7 +294,7 @@ class VehicleFrontEnd:
                                            throttle_duration_sec=5.0)
             value = float('nan')
         self.sync.feed_camber(index, value, t_ns)
-        self._report_if_due()
+        self._after_input()
 
     def on_tick(self) -> None:
         trigger = self.sync.tick(self.node._now_ns())
