@@ -19,15 +19,29 @@ Rules (``dynamics == 'relaxation'``):
   last time as they were: the next valid computation covers the whole interval.
 
 With ``dynamics == 'steady'`` ``evaluate`` is ``TyreModel.evaluate`` on the batch, as before.
+
+``evaluate_series`` is ``evaluate`` called once per sample for a run of one wheel's
+single-sample computations in time order (the node's ``all_inputs`` and ``any_input``
+policies), in one call: the same values bit for bit (result, state, counters), without a
+``Sample`` or a model call per sample. Wheels are independent: a call with several wheels
+(the ``timer`` policy: the fresh wheels of a tick) gives each wheel what single-wheel calls
+give, so a replay may evaluate each wheel's computations as one series, as long as the call
+takes the model's scalar path: at most ``brush.SMALL_BATCH`` = ``magic_formula.
+SCALAR_PATH_MAX`` = 8 samples, each wheel once (more wheels: the numpy path, other last
+bits). One exception: a Magic Formula file whose scalar back end raises for one sample (a
+degenerate file; ``evaluate_mf`` then falls back to numpy for the whole call) changes the
+other wheels of that call in their last bits.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, Final
 
 import numpy as np
+import numpy.typing as npt
 
 from .models import ModelResult, TyreModel
 from .sync import Sample, input_timeout_ns
@@ -177,6 +191,78 @@ class WheelDynamics:
         out: ModelResult = result
         return out
 
+    def evaluate_series(self, model: TyreModel, wheel: str, t_ns: npt.ArrayLike,
+                        speed: npt.ArrayLike, slip: npt.ArrayLike, alpha: npt.ArrayLike,
+                        fz: npt.ArrayLike, camber: npt.ArrayLike = 0.0
+                        ) -> tuple[dict[str, npt.NDArray[Any]], tuple[str, ...]]:
+        """``evaluate(model, [Sample(wheel, t_ns[i], speed[i], ...)])`` for i = 0, 1, ...
+        in one call (``dynamics == 'relaxation'`` only), as columns.
+
+        Returns ``(columns, patch_keys)``: ``columns`` the n samples' values of
+        ``{**r.columns(), **r.patch_columns(), 'mx': r.mx, 'my': r.my, 'status': r.status}``
+        (the replay's columns of a result ``r``: the same keys in the same order, dtypes and
+        bits as the single calls' concatenated) and ``patch_keys`` the keys of
+        ``r.patch_columns()``. See ``evaluate_series_result``, which this calls.
+        """
+        r = self.evaluate_series_result(model, wheel, t_ns, speed, slip, alpha, fz, camber)
+        patch = r.patch_columns()
+        cols = {**r.columns(), **patch, 'mx': np.asarray(r.mx), 'my': np.asarray(r.my),
+                'status': np.asarray(r.status)}
+        return cols, tuple(patch)
+
+    def evaluate_series_result(self, model: TyreModel, wheel: str, t_ns: npt.ArrayLike,
+                               speed: npt.ArrayLike, slip: npt.ArrayLike,
+                               alpha: npt.ArrayLike, fz: npt.ArrayLike,
+                               camber: npt.ArrayLike = 0.0) -> Any:
+        """``evaluate(model, [Sample(wheel, t_ns[i], speed[i], ...)])`` for i = 0, 1, ...
+        in one call (``dynamics == 'relaxation'`` only).
+
+        The inputs are the samples' values, 1-D of one length n (``camber`` may be a
+        number); ``t_ns`` integers. Returns one ``TransientResult`` of the n samples: its
+        ``columns()``, ``patch_columns()``, ``fx fy mz mx my status`` and
+        ``transient_status`` are bit for bit the concatenation of the n single-sample
+        results, and the wheel's state and counters after the call (``wheels[wheel]``,
+        ``summary``) are those of the n calls, so a stream may call it window after window.
+        Raises ``ValueError`` for a steady mode, an unknown wheel or inputs of other shapes;
+        the state is then unchanged (and also if anything else raises, where single calls
+        would have kept the samples before the failing one; the models do not raise for
+        sample values).
+
+        The Magic Formula's steady values are computed for many samples per back-end call,
+        speculatively: its status decides whether a sample's state is kept, so a run of
+        samples is evaluated assuming the status of the sample before it, and re-evaluated
+        from the first sample where that was wrong. A back end that raises for a sample (a
+        degenerate file, where ``evaluate_mf`` falls back to numpy for the whole call)
+        re-evaluates its run sample by sample, as single calls do.
+        """
+        if self._mode != 'relaxation':
+            raise ValueError(f'evaluate_series needs dynamics {"relaxation"!r}; it is '
+                             f'{self._mode!r} (use TyreModel.evaluate)')
+        w = self.wheels.get(wheel)
+        if w is None:
+            raise ValueError(f'wheel {wheel!r} is not one of {", ".join(self.wheels)}')
+        t_arr = np.asarray(t_ns)
+        if t_arr.ndim != 1 or not (t_arr.dtype.kind in 'iu' or t_arr.size == 0):
+            raise ValueError(f't_ns must be a 1-D sequence of integers (ns); got '
+                             f'shape {t_arr.shape} of {t_arr.dtype}')
+        t_l: list[int] = t_arr.astype(np.int64).tolist()
+        n = len(t_l)
+        cols = [_float_list(name, value, n) for name, value in (
+            ('speed', speed), ('slip', slip), ('alpha', alpha), ('fz', fz),
+            ('camber', camber))]
+        transient = _transient()
+        entry = transient._model_sigma(model)
+        carry = (w.started, w.last_t_ns, w.slip, w.tan_alpha, w.sigma_x, w.sigma_y,
+                 w.alpha_transient, w.last_step, w.steady_starts, w.time_backwards, w.gaps)
+        if entry.wheel is not None:
+            result, carry = _series_brush(transient, entry, carry, self._timeout_ns, t_l,
+                                          *cols[:4])
+        else:
+            result, carry = _series_mf(transient, entry, carry, self._timeout_ns, t_l, *cols)
+        (w.started, w.last_t_ns, w.slip, w.tan_alpha, w.sigma_x, w.sigma_y,
+         w.alpha_transient, w.last_step, w.steady_starts, w.time_backwards, w.gaps) = carry
+        return result
+
     def summary(self, wheel: str) -> list[tuple[str, str]]:
         """Diagnostic key/values of one wheel (floats as ``repr``)."""
         w = self.wheels[wheel]
@@ -194,6 +280,183 @@ class WheelDynamics:
             ('dynamics resets (service)', str(self.resets)),
         ]
 
+
+#: A wheel's state as ``evaluate_series`` carries it: started, last_t_ns, slip, tan_alpha,
+#: sigma_x, sigma_y, alpha_transient, last_step, steady_starts, time_backwards, gaps
+_Carry = tuple[bool, int, float, float, float, float, float, int, int, int, int]
+#: Magic Formula samples per speculative back-end call: the first, and the most
+_FIRST_RUN: Final[int] = 32
+_LONGEST_RUN: Final[int] = 256
+#: brush samples packed into the result at a time
+_BLOCK: Final[int] = 512
+
+
+def _float_list(name: str, value: npt.ArrayLike, n: int) -> list[float]:
+    """An input of ``evaluate_series`` as n Python floats (a number is repeated)."""
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 0:
+        return [float(arr)] * n
+    if arr.shape != (n,):
+        raise ValueError(f'{name} must be a number or 1-D of the length of t_ns ({n}); got '
+                         f'shape {arr.shape}')
+    values: list[float] = arr.tolist()
+    return values
+
+
+def _series_brush(transient: Any, entry: Any, carry: _Carry, timeout: int, t_l: list[int],
+                  v_l: list[float], s_l: list[float], a_l: list[float],
+                  f_l: list[float]) -> tuple[Any, _Carry]:
+    """``evaluate_series`` for the brush: ``step_transient``'s own per-wheel step
+    (``entry.wheel``) sample after sample, packed once as its small path packs."""
+    wheel_fn = entry.wheel
+    state_value = transient._state_value
+    started, last, y, ta, sxw, syw, apw, step, starts, back, gaps = carry
+    n = len(t_l)
+    width = transient.BRUSH_WIDTH
+    table = np.empty((n, width))
+    out: list[float] = []   # one block of rows (the floats of a long series, all alive at
+    flags: dict[int, int] = {}   # once, would cost more than the arithmetic)
+    i = -1
+    for lo in range(0, n, _BLOCK):
+        hi = min(n, lo + _BLOCK)
+        for tn, v, s, al, f in zip(t_l[lo:hi], v_l[lo:hi], s_l[lo:hi], a_l[lo:hi],
+                                   f_l[lo:hi], strict=True):
+            i += 1
+            # evaluate's rules: dt from the last computation, or a start from steady
+            if started:
+                d = tn - last
+                if d < 0:
+                    back += 1
+                    started = False
+                elif d > timeout:
+                    gaps += 1
+                    started = False
+                else:
+                    row, y1, t1, ap, sx, sy, flag = wheel_fn(y, ta, d * 1e-9, v, s, al, f)
+            if not started:
+                y0, t0 = state_value(s, al)
+                row, y1, t1, ap, sx, sy, flag = wheel_fn(y0, t0, 0.0, v, s, al, f)
+            out += row
+            out += (y1, t1, ap, sx, sy)
+            if flag:
+                flags[i] = flag
+            if not row[-1]:  # status 0: the wheel takes the new state
+                if not started:
+                    starts += 1
+                    started = True
+                last, y, ta, sxw, syw, apw, step = tn, y1, t1, sx, sy, ap, flag
+        table[lo:hi] = np.fromiter(out, np.float64, (hi - lo) * width).reshape(hi - lo, width)
+        out.clear()
+    result = transient.brush_table_result(table, flags)[0]
+    return result, (started, last, y, ta, sxw, syw, apw, int(step), starts, back, gaps)
+
+
+def _series_mf(transient: Any, entry: Any, carry: _Carry, timeout: int, t_l: list[int],
+               v_l: list[float], s_l: list[float], a_l: list[float], f_l: list[float],
+               c_l: list[float]) -> tuple[Any, _Carry]:
+    """``evaluate_series`` for the Magic Formula: ``step_transient``'s per-wheel step
+    (``entry.pre``) sample after sample, the steady values of a run of samples in one call
+    of the scalar back end (``entry.mf_rows``: row by row the values of single calls),
+    assuming each sample's status is that of the sample before (it decides whether the
+    wheel takes the new state); from the first sample where it was not, the run is
+    evaluated again."""
+    pre, rows, single = entry.pre, entry.mf_rows, entry.mf_eval
+    join, errors = transient.mf_join, transient.MF_FALLBACK_ERRORS
+    state_value = transient._state_value
+    held_invalid = int(transient.TransientStatus.HELD_INVALID_INPUT)
+    isfinite, atan, nan = math.isfinite, math.atan, _NAN
+    pr = entry.inflpres
+    started, last, y, ta, sxw, syw, apw, step, starts, back, gaps = carry
+    n = len(t_l)
+    values = np.empty((n, 5))  # per sample: kappa', tan alpha', alpha', sigma_x, sigma_y
+    flags: dict[int, int] = {}
+    parts: list[tuple[Any, int]] = []
+    expect_ok = True   # the status assumed for the next samples: 0 (the wheel takes the state)
+    size = _FIRST_RUN
+    j = 0
+    while j < n or not parts:
+        k = min(n, j + size)
+        count = k - j
+        snaps: list[tuple[Any, ...]] = []   # per sample: the wheel after the rules, (y0, t0)
+        run: list[float] = []
+        run_flags: list[int] = []
+        eval_s: list[float] = []
+        eval_a: list[float] = []
+        for i in range(j, k):
+            tn, s, al = t_l[i], s_l[i], a_l[i]
+            d = 0.0
+            if started:   # evaluate's rules: dt from the last computation, or a steady start
+                elapsed = tn - last
+                if elapsed < 0:
+                    back += 1
+                    started = False
+                elif elapsed > timeout:
+                    gaps += 1
+                    started = False
+                else:
+                    d = elapsed * 1e-9
+                    y0, t0 = y, ta
+            if not started:
+                y0, t0 = state_value(s, al)
+            snaps.append((started, last, y, ta, sxw, syw, apw, step, starts, back, gaps,
+                          y0, t0))
+            y1, t1, ap, sx, sy, flag, es, ea = pre(y0, t0, d, v_l[i], s, al, f_l[i], c_l[i],
+                                                   pr)
+            run += (y1, t1, ap, sx, sy)
+            run_flags.append(flag)
+            eval_s.append(es)
+            eval_a.append(ea)
+            if expect_ok and flag != held_invalid:
+                if not started:
+                    starts += 1
+                    started = True
+                last, y, ta, sxw, syw, apw, step = tn, y1, t1, sx, sy, ap, flag
+        lists = [v_l[j:k], eval_s, eval_a, f_l[j:k], c_l[j:k], [pr] * count]
+        try:
+            res = rows(lists)
+        except errors:  # single calls fall back to numpy one by one: so here
+            res = join([(single([[col[q]] for col in lists]), 1) for q in range(count)])
+        status = res.status.tolist()
+        used = count
+        for q in range(count):
+            if (status[q] == 0) != (expect_ok and run_flags[q] != held_invalid):
+                used = q + 1  # the first wrong guess: the samples after it are redone
+                (started, last, y, ta, sxw, syw, apw, step, starts, back, gaps) = snaps[q][:11]
+                if not status[q]:
+                    if not started:
+                        starts += 1
+                        started = True
+                    last, step = t_l[j + q], run_flags[q]
+                    y, ta, apw, sxw, syw = run[5 * q:5 * q + 5]
+                expect_ok = not status[q]
+                del run[5 * used:]
+                break
+        # a wrong guess costs the samples after it: after one, the runs start again from 1
+        size = min(2 * size, _LONGEST_RUN) if used == count else 1
+        fx: list[float] | None = None
+        for q in range(used):
+            if status[q] and run_flags[q] != held_invalid:
+                # the model is the judge of its inputs (as step_transient): NaN forces for a
+                # sample that passed the dynamics' checks: the state it started from is kept
+                if fx is None:
+                    fx = res.fx.tolist()
+                if not isfinite(fx[q]):
+                    run_flags[q] = held_invalid
+                    y0, t0 = snaps[q][11:]
+                    run[5 * q:5 * q + 5] = (y0, t0, atan(t0), nan, nan)
+        for q in range(used):
+            if run_flags[q]:
+                flags[j + q] = run_flags[q]
+        values[j:j + used] = np.fromiter(run, np.float64, 5 * used).reshape(used, 5)
+        parts.append((res, used))
+        j += used
+    table = values.T
+    codes = np.zeros(n, dtype=np.uint8)
+    for i, code in flags.items():
+        codes[i] = code
+    result = transient.TransientResult(join(parts), table[0], table[2], table[3], table[4],
+                                       codes)
+    return result, (started, last, y, ta, sxw, syw, apw, int(step), starts, back, gaps)
 
 
 _TRANSIENT: list[Any] = []

@@ -477,6 +477,9 @@ class _Entry(NamedTuple):
     small_max: int          #: the most samples the steady model's 'auto' path takes as scalar
     mf_eval: Any = None     #: Magic Formula only: its scalar back end (``_mf_small``)
     row: Any = None         #: brush only: ``brush.scalar_row_fn`` of its parameters
+    pre: Any = None         #: ``PreFn``: one wheel's step before the steady evaluation
+    wheel: Any = None       #: brush only: ``WheelFn``, one wheel's whole step
+    mf_rows: Any = None     #: Magic Formula only: ``mf_eval`` without its numpy fallback
 
 
 def _model_sigma(model: TyreModel) -> _Entry:
@@ -488,17 +491,23 @@ def _model_sigma(model: TyreModel) -> _Entry:
         return entry
     if model.kind == 'brush':
         p = model.brush
-        entry = _Entry(_brush_sigma(p), 0.0, False, False, _brush_stiffness(p),
-                       p.carcass_stiffness_x, p.carcass_stiffness_y, _brush.SMALL_BATCH,
-                       row=_brush.scalar_row_fn(p))
+        sigma, stiffness = _brush_sigma(p), _brush_stiffness(p)
+        cx, cy = p.carcass_stiffness_x, p.carcass_stiffness_y
+        row = _brush.scalar_row_fn(p)
+        pre = _pre_fn(sigma, False, stiffness, cx, cy)
+        entry = _Entry(sigma, 0.0, False, False, stiffness, cx, cy, _brush.SMALL_BATCH,
+                       row=row, pre=pre, wheel=_brush_wheel_fn(pre, row))
     else:
         cached = _MF_SIGMA.get(model.tyre)
         if cached is None:
             cached = _build_mf_sigma(model.tyre)
             _MF_SIGMA[model.tyre] = cached
         from .magic_formula import SCALAR_PATH_MAX
+        mf_eval, mf_rows = _mf_small(model.tyre)
         entry = _Entry(cached[0], cached[1], True, cached[2], None, 0.0, 0.0,
-                       SCALAR_PATH_MAX, _mf_small(model.tyre))
+                       SCALAR_PATH_MAX, mf_eval, pre=_pre_fn(cached[0], cached[2], None, 0.0,
+                                                             0.0),
+                       mf_rows=mf_rows)
     _LAST[0] = (key, entry)
     return entry
 
@@ -563,25 +572,56 @@ def _check_path(path: str) -> None:
 
 # --- the step -------------------------------------------------------------------------------
 
-def _mf_small(tyre: Any) -> Callable[[list[list[float]]], ModelResult]:
+MFBackEnd = Callable[[list[list[float]]], ModelResult]
+#: what ``rows`` of ``_mf_small`` raises where ``evaluate_mf`` falls back to numpy
+MF_FALLBACK_ERRORS: Final = (ArithmeticError, ValueError, TypeError)
+
+
+def _mf_small(tyre: Any) -> tuple[MFBackEnd, MFBackEnd]:
     """``evaluate_mf(tyre, *lists, path='scalar')`` for lists of Python floats of one length
     (vx, slip, alpha, fz, camber, pressure), without its input dispatch: the same back end
-    and fallback, so bit for bit the same result."""
+    and fallback, so bit for bit the same result; and ``rows``, the back end alone (raises
+    ``MF_FALLBACK_ERRORS`` where ``evaluate_mf`` falls back to numpy for the whole call). Its
+    rows are computed sample by sample: row i of a call is row 0 of a call with sample i
+    alone (``dynamics_state.evaluate_series`` relies on it)."""
     from . import magic_formula as mfm
     core_np, core_py, lim, guard = mfm._cores(tyre)
     evaluate_py, evaluate_np = mfm._evaluate_py, mfm._evaluate_np
+    errors = MF_FALLBACK_ERRORS
+
+    def rows(lists: list[list[float]]) -> ModelResult:
+        result: ModelResult = evaluate_py(core_py, lim, guard, lists, (len(lists[0]),), True,
+                                          'flag')
+        return result
 
     def evaluate(lists: list[list[float]]) -> ModelResult:
         shape = (len(lists[0]),)
         result: ModelResult
         try:
             result = evaluate_py(core_py, lim, guard, lists, shape, True, 'flag')
-        except (ArithmeticError, ValueError, TypeError):  # as evaluate_mf
+        except errors:  # as evaluate_mf
             arrays = [np.asarray(v, dtype=np.float64).reshape(shape) for v in lists]
             result = evaluate_np(core_np, lim, guard, arrays, shape, True, 'flag')
         return result
 
-    return evaluate
+    return evaluate, rows
+
+
+def mf_join(parts: list[tuple[Any, int]]) -> ModelResult:
+    """One Magic Formula result of the first ``k`` rows of each ``(result, k)`` in ``parts``,
+    in order (the same arrays, dtypes and columns as one call over those rows)."""
+    from . import magic_formula as mfm
+    if len(parts) == 1 and parts[0][1] == parts[0][0].status.shape[0]:
+        whole: ModelResult = parts[0][0]
+        return whole
+
+    def joined(name: str) -> npt.NDArray[Any]:
+        return np.concatenate([getattr(r, name)[:k] for r, k in parts])
+
+    result: ModelResult = mfm._result([joined(name) for name in mfm.OUTPUT_FIELDS],
+                                      joined('status'), joined('out_of_range'),
+                                      joined('clipped'))
+    return result
 
 
 def step_transient(model: TyreModel, state: TransientState, *, dt: ArrayLike, vx: ArrayLike,
@@ -610,62 +650,128 @@ def step_transient(model: TyreModel, state: TransientState, *, dt: ArrayLike, vx
     return _step_general(model, entry, cols, shape, pressure is None, small, path)
 
 
+#: One wheel's step before the steady evaluation, (kappa', tan alpha', dt, vx, slip, alpha,
+#: fz, camber, pressure) -> (new kappa', new tan alpha', alpha', sigma_x, sigma_y, flag,
+#: slip and alpha to evaluate the steady model at); flag a ``TransientStatus`` code (int)
+PreFn = Callable[[float, float, float, float, float, float, float, float, float],
+                 tuple[float, float, float, float, float, int, float, float]]
+#: The brush's whole step of one wheel, (kappa', tan alpha', dt, vx, slip, alpha, fz) ->
+#: (``brush.scalar_row``, new kappa', new tan alpha', alpha', sigma_x, sigma_y, flag)
+WheelFn = Callable[[float, float, float, float, float, float, float],
+                   tuple[tuple[float, ...], float, float, float, float, float, int]]
+_HELD_INVALID: Final[int] = int(TransientStatus.HELD_INVALID_INPUT)
+_NO_RELAXATION: Final[int] = int(TransientStatus.STEADY_NO_RELAXATION)
+
+
+def _pre_fn(sigma_fn: SigmaFn, check_p: bool, stiffness: StiffnessFn | None, cx: float,
+            cy: float) -> PreFn:
+    """One wheel's dynamics (``PreFn``), where the equations of the step are written: every
+    path of ``step_transient`` and ``WheelDynamics.evaluate_series`` call it. ``stiffness``
+    (with the carcass stiffnesses ``cx``, ``cy``): the brush's sigma inlined; None: the
+    Magic Formula's ``sigma_fn`` (camber and pressure checked, ``check_p``: pressure > 0)."""
+    isfinite, tan, atan, exp = math.isfinite, math.tan, math.atan, math.exp
+    lim, inf, nan = ALPHA_LIMIT, math.inf, _NAN
+    held_invalid, no_relaxation = _HELD_INVALID, _NO_RELAXATION
+    held_code = _held_code
+
+    def pre(y: float, t: float, d: float, v: float, s: float, al: float, f: float,
+            cam: float, pr: float) -> tuple[float, float, float, float, float, int, float,
+                                            float]:
+        # x - x is 0 for a finite x and NaN for NaN or +-inf: one test for four inputs
+        if not (v - v + s - s + al - al + f - f == 0.0 and s >= -1.0 and -lim < al < lim):
+            # the model cannot evaluate these inputs: it says why
+            return y, t, atan(t), nan, nan, held_invalid, s, al
+        if stiffness is not None:  # the brush, inlined
+            kx, ky, a = stiffness(v, y, t, f)
+            sx, sy = kx / cx, ky / cy
+            if not (isfinite(sx) and isfinite(sy)):
+                # NaN: a load the brush cannot take, or beyond its domain: evaluated at the
+                # kept state
+                ap = atan(t)
+                return y, t, ap, nan, nan, held_invalid, y, ap
+            if sx < a:
+                sx = a
+            if sy < a:
+                sy = a
+            code = 0
+        elif cam - cam + pr - pr == 0.0 and (pr > 0.0 or not check_p):
+            sx, sy, code = sigma_fn(v, y, t, f, cam, pr)
+            if code == 2:  # cannot evaluate: at the kept state
+                ap = atan(t)
+                return y, t, ap, nan, nan, held_invalid, y, ap
+        else:
+            return y, t, atan(t), nan, nan, held_invalid, s, al
+        if d > 0.0 and v != 0.0 and d < inf:
+            x = abs(v) * d
+            y = s + (y - s) * exp(-x / sx) if sx > 0.0 else s
+            if y < -1.0:  # rounding guard: y is a convex combination of two valid slips
+                y = -1.0
+            ta = tan(al)
+            t = ta + (t - ta) * exp(-x / sy) if sy > 0.0 else ta
+            flag = no_relaxation if code else 0
+        else:
+            flag = held_code(d)
+        ap = atan(t)
+        return y, t, ap, sx, sy, flag, y, ap
+
+    return pre
+
+
+def _brush_wheel_fn(pre: PreFn, row_fn: Callable[[float, float, float, float],
+                                                  tuple[float, ...]]) -> WheelFn:
+    """The brush's whole step of one wheel (``WheelFn``): ``pre``, the steady row
+    (``brush.scalar_row_fn``) and the model's own verdict (NaN forces for a wheel that passed
+    the checks: it keeps its state)."""
+    isfinite, atan, nan = math.isfinite, math.atan, _NAN
+    held_invalid = _HELD_INVALID
+
+    def wheel(y: float, t: float, d: float, v: float, s: float, al: float, f: float
+              ) -> tuple[tuple[float, ...], float, float, float, float, float, int]:
+        y1, t1, ap, sx, sy, flag, es, ea = pre(y, t, d, v, s, al, f, 0.0, 0.0)
+        row = row_fn(float(v), float(es), float(ea), float(f))
+        if row[-1] and flag != held_invalid and not isfinite(row[0]):
+            # the model is the judge of its inputs: NaN forces (a domain limit of its own)
+            return row, y, t, atan(t), nan, nan, held_invalid
+        return row, y1, t1, ap, sx, sy, flag
+
+    return wheel
+
+
 def _step_brush_small(entry: _Entry, cols: list[list[Any]],
                       n: int) -> tuple[TransientResult, TransientState]:
     """``step_transient`` for the brush where ``evaluate_brush`` takes its scalar path: the
-    steady rows are computed wheel by wheel (``brush.scalar_row_fn``) and packed once, with the
-    dynamics' own values, into one table. The same numbers as ``_step_general``."""
+    steady rows are computed wheel by wheel (``brush.scalar_row_fn``, in ``entry.wheel``) and
+    packed once, with the dynamics' own values, into one table. The same numbers as
+    ``_step_general``."""
     s0_l, t0_l, dt_l, vx_l, s_l, a_l, fz_l = cols[:7]
-    stiffness, cx, cy = entry.stiffness, entry.cx, entry.cy
-    assert stiffness is not None
-    row_fn = entry.row
-    isfinite, tan, atan, exp = math.isfinite, math.tan, math.atan, math.exp
-    inf = math.inf
-    lim = ALPHA_LIMIT
-    width = _brush.ROW_LENGTH + 5
+    wheel = entry.wheel
     # per wheel: the steady row, then kappa', tan alpha', alpha', sigma_x, sigma_y
     out: list[float] = []
     flags: dict[int, int] = {}   # wheel -> TransientStatus, where not UPDATED
     i = -1
     for y, t, d, v, s, al, f in zip(s0_l, t0_l, dt_l, vx_l, s_l, a_l, fz_l, strict=True):
         i += 1
-        # x - x is 0 for a finite x and NaN for NaN or +-inf: one test for four inputs
-        if v - v + s - s + al - al + f - f == 0.0 and s >= -1.0 and -lim < al < lim:
-            kx, ky, a = stiffness(v, y, t, f)
-            sx, sy = kx / cx, ky / cy
-            if isfinite(sx) and isfinite(sy):
-                if sx < a:
-                    sx = a
-                if sy < a:
-                    sy = a
-                if d > 0.0 and v != 0.0 and d < inf:
-                    x = abs(v) * d
-                    y = s + (y - s) * exp(-x / sx) if sx > 0.0 else s
-                    if y < -1.0:  # rounding guard: a convex combination of two valid slips
-                        y = -1.0
-                    ta = tan(al)
-                    t = ta + (t - ta) * exp(-x / sy) if sy > 0.0 else ta
-                else:
-                    flags[i] = _held_code(d)
-            else:  # NaN: a load the brush cannot take, evaluated at the kept state
-                sx = sy = _NAN
-                flags[i] = TransientStatus.HELD_INVALID_INPUT
-            ap = atan(t)
-            row = row_fn(float(v), float(y), ap, float(f))  # ap: a float already
-            if row[-1] and flags.get(i) != TransientStatus.HELD_INVALID_INPUT \
-                    and not isfinite(row[0]):
-                # the model is the judge of its inputs: NaN forces (a domain limit of its
-                # own) for a wheel that passed the checks above: it keeps its state
-                flags[i] = TransientStatus.HELD_INVALID_INPUT
-                y, t = s0_l[i], t0_l[i]
-                ap, sx, sy = atan(t), _NAN, _NAN
-            out += row
-            out += (y, t, ap, sx, sy)
-        else:  # the model cannot evaluate these inputs: it says why
-            flags[i] = TransientStatus.HELD_INVALID_INPUT
-            out += row_fn(float(v), float(s), float(al), float(f))
-            out += (y, t, atan(t), _NAN, _NAN)
-    table = np.fromiter(out, np.float64, n * width).reshape(n, width).T
+        row, y, t, ap, sx, sy, flag = wheel(y, t, d, v, s, al, f)
+        if flag:
+            flags[i] = flag
+        out += row
+        out += (y, t, ap, sx, sy)
+    width = BRUSH_WIDTH
+    return brush_table_result(np.fromiter(out, np.float64, n * width).reshape(n, width), flags)
+
+
+#: Values per wheel in a brush table: ``brush.scalar_row``, then kappa', tan alpha', alpha',
+#: sigma_x, sigma_y
+BRUSH_WIDTH: Final[int] = _brush.ROW_LENGTH + 5
+
+
+def brush_table_result(rows: FloatArray,
+                       flags: Mapping[int, int]) -> tuple[TransientResult, TransientState]:
+    """The result and new state of n brush wheels from their values (``rows``: n x
+    ``BRUSH_WIDTH``) and their ``TransientStatus`` where not 0 (``flags``, wheel index ->
+    code)."""
+    n = rows.shape[0]
+    table = rows.T
     status = np.zeros(n, dtype=np.uint8)
     for i, code in flags.items():
         status[i] = code
@@ -692,12 +798,10 @@ def _step_general(model: TyreModel, entry: _Entry, cols: list[list[Any]],
     """``step_transient`` for any model and call shape; the steady forces from
     ``TyreModel.evaluate`` (or, for the Magic Formula's scalar path on lists of Python floats,
     from its back end directly: the same code)."""
-    sigma_fn, check_p, stiffness, cx, cy = (entry.sigma, entry.check_p, entry.stiffness,
-                                            entry.cx, entry.cy)
+    pre = entry.pre
     s0_l, t0_l, dt_l, vx_l, s_l, a_l, fz_l, cam_l, pr_l = cols
     n = len(s0_l)
-    isfinite, tan, atan, exp = math.isfinite, math.tan, math.atan, math.exp
-    lim = ALPHA_LIMIT
+    isfinite, atan = math.isfinite, math.atan
     out: list[float] = []        # per wheel: kappa', tan alpha', alpha', sigma_x, sigma_y
     flags: dict[int, int] = {}   # wheel -> TransientStatus, where not UPDATED
     eval_s: list[float] = []     # where the steady model is evaluated
@@ -706,51 +810,12 @@ def _step_general(model: TyreModel, entry: _Entry, cols: list[list[Any]],
     for y, t, d, v, s, al, f, cam, pr in zip(s0_l, t0_l, dt_l, vx_l, s_l, a_l, fz_l, cam_l,
                                              pr_l, strict=True):
         i += 1
-        # x - x is 0 for a finite x and NaN for NaN or +-inf: one test for four inputs
-        ok = v - v + s - s + al - al + f - f == 0.0 and s >= -1.0 and -lim < al < lim
-        if not ok:
-            sx, sy, code = _NAN, _NAN, 2
-        elif stiffness is not None:  # the brush, inlined
-            kx, ky, a = stiffness(v, y, t, f)
-            sx, sy, code = kx / cx, ky / cy, 0
-            if not (isfinite(sx) and isfinite(sy)):  # NaN: cannot evaluate, or beyond domain
-                sx, sy, code = _NAN, _NAN, 2
-            else:
-                if sx < a:
-                    sx = a
-                if sy < a:
-                    sy = a
-        elif cam - cam + pr - pr == 0.0 and (pr > 0.0 or not check_p):
-            sx, sy, code = sigma_fn(v, y, t, f, cam, pr)
-        else:
-            ok = False
-            sx, sy, code = _NAN, _NAN, 2
-        if code == 2:  # the model cannot evaluate these inputs: it says why
-            flags[i] = TransientStatus.HELD_INVALID_INPUT
-            ap = atan(t)
-            out += (y, t, ap, sx, sy)
-            if ok:  # a load the brush cannot take: evaluated at the kept state
-                eval_s.append(y)
-                eval_a.append(ap)
-            else:
-                eval_s.append(s)
-                eval_a.append(al)
-            continue
-        if d > 0.0 and v != 0.0 and d < math.inf:
-            x = abs(v) * d
-            y = s + (y - s) * exp(-x / sx) if sx > 0.0 else s
-            if y < -1.0:  # rounding guard: y is a convex combination of two valid slips
-                y = -1.0
-            ta = tan(al)
-            t = ta + (t - ta) * exp(-x / sy) if sy > 0.0 else ta
-            if code:
-                flags[i] = TransientStatus.STEADY_NO_RELAXATION
-        else:
-            flags[i] = _held_code(d)
-        ap = atan(t)
+        y, t, ap, sx, sy, flag, es, ea = pre(y, t, d, v, s, al, f, cam, pr)
+        if flag:
+            flags[i] = flag
         out += (y, t, ap, sx, sy)
-        eval_s.append(y)
-        eval_a.append(ap)
+        eval_s.append(es)
+        eval_a.append(ea)
     pressure_arg: Any = None if no_pressure else pr_l
     if shape == (n,):
         inputs = [vx_l, eval_s, eval_a, fz_l, cam_l, pr_l]
