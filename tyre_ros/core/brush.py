@@ -331,8 +331,11 @@ def scalar_row_fn(p: BrushParams) -> Callable[[float, float, float, float], tupl
             f_sl = mu_sl * fz * 0.25 * one_p * one_p * (2.0 - xi)
             fx = cpx * k_adh * sx + f_sl * cos_b
             fy = -(cpy * k_adh * sy + f_sl * sin_b)
+            # (1 - xi^2)^2 as a product: correctly rounded, the same in numpy (x ** 2 is libm's
+            # pow, which numpy would not reproduce; a finite overflow gives inf, not an error)
+            op = one_m * one_p
             mz = -(cpy * a2 * a * one_m * one_m * (1.0 + 2.0 * xi) / 6.0 * sy
-                   - 0.1875 * mu_sl * fz * a * (one_m * one_p) ** 2 * sin_b)
+                   - 0.1875 * mu_sl * fz * a * (op * op) * sin_b)
             used = sqrt(fx * fx + fy * fy) / fz
             xt = xi * a
             frac = 0.5 * one_m
