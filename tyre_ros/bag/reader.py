@@ -1159,8 +1159,7 @@ class Bag:
                       for cid, ch in mf.channels.items()}
             source = (_iter_db3_messages(mf, fh, wanted) if isinstance(fh, sqlite3.Connection)
                       else _iter_file_messages(mf, fh, wanted))
-            iterators.append(((t, number, o, cid, p, d, lookup)
-                              for t, o, cid, p, d in source))
+            iterators.append(_tagged(source, number, lookup))
         for log_time, _, _, cid, pub_time, data, lookup in heapq.merge(*iterators):
             if cid not in lookup:
                 continue  # counted as an orphan by the file reader
@@ -1180,6 +1179,15 @@ class Bag:
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
         self.close()
+
+
+def _tagged(source: Iterator[tuple[int, int, int, int, bytes]], number: int,
+            lookup: dict[int, tuple[str, str]]) -> Iterator[tuple[Any, ...]]:
+    """A file's messages as ``Bag.messages`` merges them: (log time, file number, order,
+    channel, publish time, data, the file's channel lookup). A function, so that each file
+    keeps its own number and lookup (a generator expression in the loop would see the last
+    file's)."""
+    return ((t, number, o, cid, p, d, lookup) for t, o, cid, p, d in source)
 
 
 def _dedupe(paths: list[Path]) -> list[Path]:
