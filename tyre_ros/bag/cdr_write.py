@@ -2,15 +2,18 @@
 ``serialize_message`` (little-endian XCDR1 as ROS 2 uses it; the tests compare the bytes).
 
 ``wrench_stamped_batch`` encodes many ``geometry_msgs/msg/WrenchStamped`` of one frame id in
-one numpy pass (the layout is fixed once the frame id is); ``SingleStatusEncoder`` encodes
-the node's patch message (a ``diagnostic_msgs/msg/DiagnosticArray`` with one status and
-fixed keys) from pre-encoded pieces.
+one numpy pass (the layout is fixed once the frame id is: ``wrench_stamped_fields``, also
+the tail of whole MCAP records built in place by ``replay.stream_output``);
+``SingleStatusEncoder`` encodes the node's patch message (a
+``diagnostic_msgs/msg/DiagnosticArray`` with one status and fixed keys) from pre-encoded
+pieces.
 """
 
 from __future__ import annotations
 
 import struct
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -50,25 +53,47 @@ def float64_value(raw: bytes) -> float:
     return float(struct.unpack_from('<d' if raw[1] & 1 else '>d', raw, 4)[0])
 
 
+def wrench_stamped_fields(frame_id: str) -> list[tuple[Any, ...]]:
+    """The numpy fields of a serialized WrenchStamped of one frame id, packed (no alignment
+    padding): ``encap``, ``sec``, ``nanosec``, ``len`` + ``frame`` (the frame id string),
+    ``pad``, ``f`` (force x, y, z, torque x, y, z). Fields of other records may come first
+    (``tyre_ros.bag.mcap_write.MESSAGE_HEAD_FIELDS``: whole MCAP Message records)."""
+    frame = frame_id.encode('utf-8') + b'\x00'
+    pad = _pad(12 + len(frame), 8)      # sec, nanosec, string length, string (body offsets)
+    return [('encap', 'V4'), ('sec', '<i4'), ('nanosec', '<u4'), ('len', '<u4'),
+            ('frame', f'V{len(frame)}'), ('pad', f'V{pad}'), ('f', '<f8', (6,))]
+
+
+def wrench_stamped_constants(out: npt.NDArray[Any], frame_id: str) -> None:
+    """Set the fields of ``out`` (with ``wrench_stamped_fields(frame_id)``) that do not
+    change from message to message: encapsulation, frame id, padding."""
+    frame = frame_id.encode('utf-8') + b'\x00'
+    out['encap'] = np.frombuffer(CDR_LE, dtype='V4')[0]
+    out['len'] = len(frame)
+    out['frame'] = np.frombuffer(frame, dtype=f'V{len(frame)}')[0]
+    if out.dtype['pad'].itemsize:
+        out['pad'] = np.zeros((), dtype=out.dtype['pad'])
+
+
+def wrench_stamped_values(out: npt.NDArray[Any], t_ns: npt.NDArray[np.int64],
+                          values: Sequence[npt.ArrayLike]) -> None:
+    """Set the stamps (from ``t_ns`` [ns]) and the six values of ``out``."""
+    out['sec'] = t_ns // _NS
+    out['nanosec'] = t_ns % _NS
+    f = out['f']
+    for k, column in enumerate(values):
+        f[:, k] = np.asarray(column, dtype=np.float64)
+
+
 def wrench_stamped_batch(t_ns: npt.ArrayLike, frame_id: str,
                          values: Sequence[npt.ArrayLike]) -> list[bytes]:
     """Serialized WrenchStamped messages: stamps [ns], one frame id, and the six columns
     force x, y, z, torque x, y, z."""
     stamps = np.asarray(t_ns, dtype=np.int64)
-    frame = frame_id.encode('utf-8') + b'\x00'
-    head = 12 + len(frame)              # sec, nanosec, string length, string (body offsets)
-    pad = _pad(head, 8)
-    dtype = np.dtype([('encap', 'V4'), ('sec', '<i4'), ('nanosec', '<u4'), ('len', '<u4'),
-                      ('frame', f'V{len(frame)}'), ('pad', f'V{pad}') if pad else ('pad', 'V0'),
-                      ('f', '<f8', (6,))], align=False)
+    dtype = np.dtype(wrench_stamped_fields(frame_id))
     out = np.zeros(stamps.size, dtype=dtype)
-    out['encap'] = np.frombuffer(CDR_LE, dtype='V4')[0]
-    out['sec'] = stamps // _NS
-    out['nanosec'] = stamps % _NS
-    out['len'] = len(frame)
-    out['frame'] = np.frombuffer(frame, dtype=f'V{len(frame)}')[0]
-    for k, column in enumerate(values):
-        out['f'][:, k] = np.asarray(column, dtype=np.float64)
+    wrench_stamped_constants(out, frame_id)
+    wrench_stamped_values(out, stamps, values)
     raw = out.tobytes()
     size = dtype.itemsize
     return [raw[i:i + size] for i in range(0, len(raw), size)]

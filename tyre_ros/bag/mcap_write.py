@@ -14,6 +14,11 @@ one ``write`` call, so a process killed afterwards leaves every closed chunk rea
 
 The sink only needs ``write`` and ``flush``; the writer counts the bytes itself (no ``tell``,
 no seeking), so a pipe or an unbuffered file descriptor wrapper works.
+
+Bulk writing: :meth:`McapWriter.add_messages` (one bytes object per message) and
+:meth:`McapWriter.add_records` (Message records already laid out back to back, e.g. a numpy
+structured array of :data:`MESSAGE_HEAD_FIELDS` and the message's fields) write the records,
+message indexes and chunk boundaries of ``add_message`` called message by message.
 """
 
 from __future__ import annotations
@@ -21,9 +26,13 @@ from __future__ import annotations
 import struct
 import zlib
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any, Final, Protocol
+from typing import TYPE_CHECKING, Any, Final, Protocol
 
 import zstandard
+
+if TYPE_CHECKING:   # numpy is imported by the bulk methods only
+    import numpy as np
+    import numpy.typing as npt
 
 MAGIC: Final = b'\x89MCAP0\r\n'
 
@@ -46,6 +55,8 @@ COMPRESSION_ZSTD: Final = 'zstd'
 COMPRESSIONS: Final = frozenset({COMPRESSION_NONE, COMPRESSION_ZSTD})
 DEFAULT_CHUNK_SIZE: Final = 1024 * 1024
 ZSTD_LEVEL: Final = 3  #: zstd's default level, what ``zstandard.compress`` uses
+#: the zstd levels (negative: faster, larger)
+ZSTD_LEVELS: Final = (-(1 << 17), zstandard.MAX_COMPRESSION_LEVEL)   # ZSTD_minCLevel()..
 LIBRARY: Final = 'tyre_ros.bag.mcap_write'
 
 _PREFIX = struct.Struct('<BQ')                    # opcode, record length
@@ -62,6 +73,13 @@ _SUMMARY_OFFSET = struct.Struct('<BQQ')
 _FOOTER_BODY = _U64.size * 2 + _U32.size            # 20
 _U16_MAX, _U32_MAX = 0xFFFF, 0xFFFF_FFFF
 
+#: the head of a Message record as numpy fields (packed): opcode, record length (the record's
+#: size - 9), channel id, sequence, log time, publish time; the message data follows
+MESSAGE_HEAD_FIELDS: Final = [('op', 'u1'), ('record_len', '<u8'), ('channel', '<u2'),
+                              ('sequence', '<u4'), ('log_time', '<u8'), ('publish_time', '<u8')]
+MESSAGE_HEAD_SIZE: Final = _MESSAGE_HEAD.size   # 31
+_HEAD_CHECKED = 23                                # opcode .. log time (sequence not read)
+
 
 class Sink(Protocol):
     """Where the bytes go: a binary file, a socket wrapper, ..."""
@@ -75,6 +93,52 @@ class Sink(Protocol):
 
 class McapError(ValueError):
     """Misuse of the writer (unknown id, wrong order of calls, unsupported option)."""
+
+
+def message_heads(records: Any, sizes: npt.ArrayLike
+                  ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """(channel ids, log times) of Message records laid out back to back in ``records``
+    (bytes-like, C-contiguous), ``sizes[k]`` bytes each; ``McapError`` when the sizes do not
+    add up to the buffer or a record is not a Message record of its size."""
+    import numpy as np
+    head_dtype = np.dtype(MESSAGE_HEAD_FIELDS)
+    buf = _bytes_view(records)
+    size = np.asarray(sizes, dtype=np.int64).reshape(-1)
+    n = size.size
+    if int(size.sum()) != buf.size:
+        raise McapError(f'record sizes add up to {int(size.sum())} bytes, the records hold '
+                        f'{buf.size}')
+    if not n:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    if int(size.min()) < MESSAGE_HEAD_SIZE:
+        raise McapError(f'a Message record has at least {MESSAGE_HEAD_SIZE} bytes, got '
+                        f'{int(size.min())}')
+    if bool(np.all(size == size[0])):   # one record size: a strided view, no gather
+        head: npt.NDArray[Any] = np.ndarray((n,), dtype=head_dtype, buffer=buf,
+                                            strides=(int(size[0]),))
+    else:
+        starts = np.cumsum(size) - size
+        raw = buf[starts[:, None] + np.arange(_HEAD_CHECKED)]
+        head = np.zeros(n, dtype=head_dtype)
+        head.view(np.uint8).reshape(n, MESSAGE_HEAD_SIZE)[:, :_HEAD_CHECKED] = raw
+    bad = np.flatnonzero((head['op'] != OP_MESSAGE)
+                         | (head['record_len'] != (size - _PREFIX.size).astype(np.uint64)))
+    if bad.size:
+        k = int(bad[0])
+        raise McapError(f'record {k} (of {int(size[k])} bytes) is not a Message record of '
+                        f'that size (opcode {int(head["op"][k])}, length '
+                        f'{int(head["record_len"][k])})')
+    return head['channel'].astype(np.int64), head['log_time'].astype(np.int64)
+
+
+def _bytes_view(records: Any) -> npt.NDArray[np.uint8]:
+    """``records`` as a flat uint8 array without copying (C-contiguous buffers only)."""
+    import numpy as np
+    if isinstance(records, np.ndarray):
+        if not records.flags.c_contiguous:
+            raise McapError('records must be C-contiguous')
+        return records.reshape(-1).view(np.uint8)
+    return np.frombuffer(records, dtype=np.uint8)
 
 
 def _string(text: str) -> bytes:
@@ -97,18 +161,27 @@ class McapWriter:
     :param sink: receives the file's bytes in order (never closed by the writer)
     :param chunk_size: a chunk is closed once its uncompressed records exceed this many bytes
     :param compression: :data:`COMPRESSION_ZSTD` or :data:`COMPRESSION_NONE`
+    :param level: the zstd level (1 is ~1.5x faster than 3 on replay output, about as small)
+    :param threads: zstd worker threads for a chunk (0: in the calling thread; any N >= 1
+        writes the same bytes, chunks of a few MiB are split between them)
     """
 
     def __init__(self, sink: Sink, *, chunk_size: int = DEFAULT_CHUNK_SIZE,
-                 compression: str = COMPRESSION_ZSTD) -> None:
+                 compression: str = COMPRESSION_ZSTD, level: int = ZSTD_LEVEL,
+                 threads: int = 0) -> None:
         if compression not in COMPRESSIONS:
             raise McapError(f'unsupported chunk compression {compression!r}')
         if chunk_size <= 0:
             raise McapError('chunk_size must be > 0')
+        if not ZSTD_LEVELS[0] <= level <= ZSTD_LEVELS[1]:
+            raise McapError(f'zstd level {level} not in {ZSTD_LEVELS[0]}..{ZSTD_LEVELS[1]}')
+        if threads < 0:
+            raise McapError(f'zstd threads must be >= 0, got {threads}')
         self._sink = sink
         self._chunk_size = chunk_size
         self._compression = compression
-        self._zstd = zstandard.ZstdCompressor(level=ZSTD_LEVEL) if compression else None
+        self._zstd = (zstandard.ZstdCompressor(level=level, threads=threads) if compression
+                      else None)
         self._position = 0        # bytes handed to the sink
         self._data_crc = 0        # CRC-32 of the data section written so far
         self._started = False
@@ -123,6 +196,7 @@ class McapWriter:
         self._end_time = 0
         # the open chunk
         self._chunk = bytearray()
+        self._direct: memoryview | None = None   # the open chunk's records (add_records)
         self._chunk_messages = 0
         self._chunk_start = 0
         self._chunk_end = 0
@@ -191,6 +265,7 @@ class McapWriter:
         """
         dropped = self._chunk_messages
         self._chunk = bytearray()
+        self._direct = None
         self._chunk_messages = 0
         self._message_indexes = {}
         return dropped
@@ -320,6 +395,71 @@ class McapWriter:
             if close:
                 self._close_chunk()
 
+    def add_records(self, records: Any, sizes: npt.ArrayLike,
+                    channel_ids: npt.ArrayLike | None = None,
+                    log_times: npt.ArrayLike | None = None,
+                    after_chunk: Callable[[], None] | None = None) -> None:
+        """Append Message records laid out back to back in ``records`` (bytes-like,
+        C-contiguous; :data:`MESSAGE_HEAD_FIELDS` and the data), ``sizes[k]`` bytes each:
+        the records, message indexes and chunk boundaries of ``add_message`` for the same
+        messages. The buffer is not copied where whole chunks lie in it (it must not change
+        until this returns). ``channel_ids``/``log_times``: those written in the records
+        (from :func:`message_heads`, which is called when they are None); the channels must
+        be registered. ``after_chunk`` is called after each chunk written."""
+        import numpy as np
+        buf = _bytes_view(records)
+        size = np.asarray(sizes, dtype=np.int64).reshape(-1)
+        if channel_ids is None or log_times is None:
+            channel_ids, log_times = message_heads(buf, size)
+        cids = np.asarray(channel_ids, dtype=np.int64)
+        logs = np.asarray(log_times, dtype=np.int64)
+        n = size.size
+        if not n:
+            return
+        self._check_writing()
+        if cids.size != n or logs.size != n:
+            raise McapError(f'{n} records, {cids.size} channel ids, {logs.size} log times')
+        unknown = set(np.unique(cids).tolist()) - set(self._channels)
+        if unknown:
+            raise McapError(f'unknown channel id {min(unknown)}')
+        total = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(size, out=total[1:])
+        pos = 0
+        while pos < n:
+            room = max(self._chunk_size - len(self._chunk), 0)   # > size: closes after one
+            end = int(np.searchsorted(total, total[pos] + room, side='right'))
+            close = end <= n
+            end = min(end, n)
+            lo, hi = int(total[pos]), int(total[end])
+            base = len(self._chunk)
+            if close and not base:
+                self._direct = buf[lo:hi].data   # a whole chunk: compressed in place
+            else:
+                self._chunk += buf[lo:hi].data
+            seg = cids[pos:end]
+            seg_logs = logs[pos:end]
+            at = base + total[pos:end] - lo
+            masks = {cid: seg == cid for cid in np.flatnonzero(np.bincount(seg)).tolist()}
+            for cid in sorted(masks, key=lambda c: int(masks[c].argmax())):  # as they come
+                sel = masks[cid]
+                entries = np.empty((int(np.count_nonzero(sel)), 2), dtype='<u8')
+                entries[:, 0] = seg_logs[sel]
+                entries[:, 1] = at[sel]
+                index = self._message_indexes.setdefault(cid, bytearray())
+                index += entries.tobytes()
+            first_t, last_t = int(seg_logs.min()), int(seg_logs.max())
+            if self._chunk_messages:
+                self._chunk_start = min(self._chunk_start, first_t)
+                self._chunk_end = max(self._chunk_end, last_t)
+            else:
+                self._chunk_start, self._chunk_end = first_t, last_t
+            self._chunk_messages += end - pos
+            pos = end
+            if close:
+                self._close_chunk()
+                if after_chunk is not None:
+                    after_chunk()
+
     def flush(self) -> None:
         """Close the open chunk if it holds messages (chunk + message indexes), flush the sink.
 
@@ -402,7 +542,8 @@ class McapWriter:
         """
         if not self._chunk_messages:
             return True
-        records = self._chunk  # replaced by a fresh buffer below, so no copy
+        # replaced by a fresh buffer below, so no copy
+        records = self._chunk if self._direct is None else self._direct
         crc = zlib.crc32(records)
         payload = self._zstd.compress(records) if self._zstd is not None else records
         compression = _string(self._compression)
@@ -440,6 +581,7 @@ class McapWriter:
             self._start_time, self._end_time = self._chunk_start, self._chunk_end
         self._message_count += self._chunk_messages
         self._chunk = bytearray()
+        self._direct = None
         self._chunk_messages = 0
         self._message_indexes = {}
         return True

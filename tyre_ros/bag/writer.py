@@ -11,6 +11,12 @@ more than ``max_queue_bytes`` wait (slow disk), new messages are dropped and cou
 :attr:`BagWriter.dropped`. Chunks go to the file as they fill and at least every
 ``flush_interval_s`` seconds, with unbuffered writes, so a run killed with SIGKILL keeps every
 message up to the last completed chunk (see :func:`tyre_ros.bag.reader.open_bag`).
+
+Bulk writing (the replay's output): :meth:`BagWriter.write_records` hands Message records
+already laid out back to back (numpy-built, with channel ids and sequence numbers from
+:meth:`BagWriter.claim_sequences`) to the same thread, which chunks, indexes, compresses and
+writes them while the caller builds the next ones; it waits for room in the queue instead of
+dropping. :meth:`BagWriter.write_many` writes in the caller's thread.
 """
 
 from __future__ import annotations
@@ -29,7 +35,15 @@ from types import TracebackType
 from typing import Any, Protocol
 
 from tyre_ros.bag.errors import BagError
-from tyre_ros.bag.mcap_write import COMPRESSION_NONE, COMPRESSION_ZSTD, McapWriter
+from tyre_ros.bag.mcap_write import (
+    COMPRESSION_NONE,
+    COMPRESSION_ZSTD,
+    ZSTD_LEVEL,
+    ZSTD_LEVELS,
+    McapError,
+    McapWriter,
+    message_heads,
+)
 from tyre_ros.bag.msgdefs import message_definition
 from tyre_ros.bag.qos import RECORDED_DEFAULT_QOS, QosProfile, qos_yaml_text
 
@@ -278,6 +292,7 @@ class _Topic:
 
 _FLUSH = object()
 _STOP = object()
+_RECORDS = object()
 #: bytes held back beyond the computed size of the summary and metadata.yaml
 RESERVE_MARGIN = 16 * 1024
 
@@ -292,6 +307,9 @@ def failure_text(exc: BaseException) -> str:
 class BagWriter:
     """Write a rosbag2 MCAP bag. Use as a context manager or call :meth:`close`.
 
+    :meth:`write_records` (pre-built Message records, the replay's bulk output) goes through
+    the same thread and failure handling; it waits for room instead of dropping.
+
     A failing disk (full, EIO, the file or its directory removed) stops the recording, never
     the caller: the writer thread cuts the file back to the last complete chunk and
     finishes it there (summary and footer, in the space held back for them, so every MCAP
@@ -302,6 +320,8 @@ class BagWriter:
 
     :param path: bag directory to create (must not exist or be empty)
     :param compression: ``'zstd'`` (chunk compression) or ``'none'``
+    :param compression_level: the zstd level (``mcap_write.ZSTD_LEVEL`` = 3 by default)
+    :param compression_threads: zstd's own worker threads (0: the writer thread compresses)
     :param chunk_size: uncompressed bytes after which a chunk is written out
     :param flush_interval_s: a non-empty chunk is written out at least this often
     :param max_queue_bytes: messages waiting for the writer thread beyond this are dropped
@@ -311,6 +331,7 @@ class BagWriter:
     """
 
     def __init__(self, path: str | os.PathLike[str], *, compression: str = 'zstd',
+                 compression_level: int = ZSTD_LEVEL, compression_threads: int = 0,
                  chunk_size: int = DEFAULT_CHUNK_SIZE,
                  flush_interval_s: float = DEFAULT_FLUSH_INTERVAL_S,
                  max_queue_bytes: int = DEFAULT_MAX_QUEUE_BYTES, fsync: bool = False,
@@ -324,6 +345,12 @@ class BagWriter:
                            source=str(path))
         self.path = Path(path)
         self.file_path = self.path / f'{self.path.name}_0.mcap'
+        if not ZSTD_LEVELS[0] <= compression_level <= ZSTD_LEVELS[1]:
+            raise BagError(f'compression_level {compression_level} not in '
+                           f'{ZSTD_LEVELS[0]}..{ZSTD_LEVELS[1]}', source=str(path))
+        if compression_threads < 0:
+            raise BagError(f'compression_threads must be >= 0, got {compression_threads}',
+                           source=str(path))
         try:
             if self.path.exists() and (not self.path.is_dir() or any(self.path.iterdir())):
                 raise BagError('bag directory already exists and is not empty',
@@ -338,11 +365,14 @@ class BagWriter:
         self._fsync = fsync
         self._flush_interval = flush_interval_s
         self._mcap = McapWriter(self._sink, chunk_size=chunk_size,
-                                compression=COMPRESSIONS[compression])
+                                compression=COMPRESSIONS[compression], level=compression_level,
+                                threads=compression_threads)
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, _Topic] = {}
+        self._by_channel: dict[int, _Topic] = {}
         self._lock = threading.Lock()        # the MCAP writer (file I/O happens under it)
         self._bytes_lock = threading.Lock()  # the queue size only: never held during I/O
+        self._room = threading.Condition(self._bytes_lock)  # write_records waits on it
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._queued_bytes = 0
         self._max_queue_bytes = max_queue_bytes
@@ -414,6 +444,7 @@ class BagWriter:
                 return
             self._topics[name] = _Topic(name, definition.msg_type, profiles,
                                         definition.type_hash, channel_id)
+            self._by_channel[channel_id] = self._topics[name]
 
     def write(self, topic: str, cdr_bytes: bytes, log_time_ns: int,
               publish_time_ns: int | None = None) -> bool:
@@ -431,10 +462,75 @@ class BagWriter:
         if self._queued_bytes + size > self._max_queue_bytes:
             self.dropped += 1
             return False
+        info = self._topics[topic]
         with self._bytes_lock:
             self._queued_bytes += size
+            sequence = info.sequence   # numbered here: write_records' numbers come after
+            info.sequence += 1
         self._queue.put((topic, bytes(cdr_bytes), int(log_time_ns),
-                         int(log_time_ns if publish_time_ns is None else publish_time_ns)))
+                         int(log_time_ns if publish_time_ns is None else publish_time_ns),
+                         sequence))
+        return True
+
+    def claim_sequences(self, topic: str, count: int) -> tuple[int, int]:
+        """(MCAP channel id, first sequence number) of the next ``count`` messages on
+        ``topic``, for records the caller builds for :meth:`write_records` (sequence numbers
+        are per topic, from 0, in the order messages are handed over; MCAP keeps them modulo
+        2**32)."""
+        self._check_open()
+        info = self._topics.get(topic)
+        if info is None:
+            raise BagError(f'unknown topic {topic!r}: call add_topic first',
+                           source=str(self.file_path))
+        if count < 0:
+            raise BagError(f'count must be >= 0, got {count}', source=str(self.file_path))
+        with self._bytes_lock:
+            first = info.sequence
+            info.sequence += count
+        return info.channel_id, first
+
+    def write_records(self, records: Any, sizes: Any,
+                      done: Callable[[], object] | None = None) -> bool:
+        """Hand over MCAP Message records laid out back to back (bytes-like or a
+        C-contiguous numpy array, not copied: do not change it afterwards), ``sizes[k]``
+        bytes each, with channel ids and sequence numbers from :meth:`claim_sequences`.
+
+        The writer thread puts them into chunks (the records, message indexes and chunk
+        boundaries of ``write`` message by message), compresses and writes them, so the
+        caller can go on. Waits while more than ``max_queue_bytes`` are queued (never drops);
+        ``write`` calls made meanwhile may be dropped. False if the recording has failed
+        (counted in :attr:`lost`; ``close`` says why). ``BagError`` for records that are not
+        Message records of their sizes, or of no topic added. ``done``: called (in the writer
+        thread) once the records are no longer used, when they were accepted (True), so the
+        caller can reuse the buffer."""
+        try:
+            channels, log_times = message_heads(records, sizes)
+        except McapError as exc:
+            raise BagError(f'write_records: {exc}', source=str(self.file_path)) from None
+        import numpy as np
+        n = channels.size
+        if self._error is not None:
+            self._lost_refused += n
+            return False
+        self._check_open()
+        if not n:
+            return True
+        unknown = set(np.unique(channels).tolist()) - set(self._by_channel)
+        if unknown:
+            raise BagError(f'write_records: channel id {min(unknown)} is no topic added',
+                           source=str(self.file_path))
+        size = int(np.asarray(sizes, dtype=np.int64).sum())
+        with self._room:
+            while (self._queued_bytes and self._queued_bytes + size > self._max_queue_bytes
+                   and self._error is None):
+                self._room.wait(_POLL_S)
+            if self._error is None:
+                self._queued_bytes += size
+        if self._error is not None:
+            self._lost_refused += n
+            return False
+        self._queue.put((_RECORDS, records, np.asarray(sizes, dtype=np.int64).reshape(-1),
+                         channels, log_times, size, done))
         return True
 
     def write_many(self, topics: Sequence[str], which: Sequence[int],
@@ -662,6 +758,17 @@ class BagWriter:
                 item = None
             if item is not None and item[0] is _STOP:
                 return
+            if item is not None and item[0] is _RECORDS:
+                if self._error is None:
+                    self._guarded(self._write_records, *item[1:6])
+                else:
+                    self._discard_records(item[5], item[2].size)
+                if item[6] is not None:
+                    try:
+                        item[6]()
+                    except Exception:  # noqa: BLE001 - the caller's; never the thread
+                        pass
+                item = None   # done; write()'s chunk may still be due below
             if item is not None and item[0] is _FLUSH:
                 if self._error is None:
                     self._guarded(self._flush_chunk)
@@ -701,13 +808,46 @@ class BagWriter:
             self._queued_bytes -= len(data)
         self._lost_queued += 1
 
-    def _write_one(self, topic: str, data: bytes, log_time: int, publish_time: int) -> None:
+    def _discard_records(self, size: int, count: int) -> None:
+        with self._room:
+            self._queued_bytes -= size
+            self._room.notify_all()
+        self._lost_queued += count
+
+    def _write_records(self, records: Any, sizes: Any, channels: Any, log_times: Any,
+                       size: int) -> None:
+        import numpy as np
+        with self._room:
+            self._queued_bytes -= size
+            self._room.notify_all()
+        before = self._mcap.message_count
+        try:
+            self._mcap.add_records(records, sizes, channels, log_times,
+                                   after_chunk=self._records_chunk)
+        finally:   # what went to the MCAP writer (all, or up to a failed chunk)
+            added = self._mcap.message_count - before
+            self._lost_queued += channels.size - added
+            if added:
+                counts = np.bincount(channels[:added])
+                for cid in np.flatnonzero(counts).tolist():
+                    self._by_channel[cid].count += int(counts[cid])
+                self.written += added
+                lo, hi = int(log_times[:added].min()), int(log_times[:added].max())
+                self._start_ns = lo if self._start_ns is None else min(self._start_ns, lo)
+                self._end_ns = hi if self._end_ns is None else max(self._end_ns, hi)
+
+    def _records_chunk(self) -> None:
+        self._chunks_seen = self._mcap.chunk_count
+        self._after_chunks()
+
+    def _write_one(self, topic: str, data: bytes, log_time: int, publish_time: int,
+                   sequence: int) -> None:
         info = self._topics[topic]
         with self._bytes_lock:
             self._queued_bytes -= len(data)
         try:
             self._mcap.add_message(info.channel_id, log_time, data, publish_time,
-                                   sequence=info.sequence)
+                                   sequence=sequence)
         except OSError:  # closing the full chunk failed: the message is in the open chunk
             self._count(info, log_time)
             raise
@@ -717,7 +857,6 @@ class BagWriter:
             self._after_chunks()
 
     def _count(self, info: _Topic, log_time: int) -> None:
-        info.sequence += 1
         info.count += 1
         self.written += 1
         self._start_ns = log_time if self._start_ns is None else min(self._start_ns, log_time)
