@@ -13,7 +13,13 @@
 
 from __future__ import annotations
 
+import math
+import struct
+import sys
+import threading
 from collections.abc import Callable, Mapping, Sequence
+from fractions import Fraction
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -21,31 +27,15 @@ import numpy as np
 import numpy.typing as npt
 
 from tyre_ros.bag import BagWriter
-from tyre_ros.bag.cdr_write import CDR_LE, SingleStatusEncoder, wrench_stamped_batch
-from tyre_ros.core.conventions import Status, regime_text
-from tyre_ros.node.messages import PATCH_VALUES_TYPE, patch_values_prefix
+from tyre_ros.bag.cdr_write import CDR_LE, wrench_stamped_batch
+from tyre_ros.core.conventions import Status
+from tyre_ros.node.messages import PATCH_VALUES_TYPE, format_value, patch_values_prefix
 
 WRENCH_TYPE = 'geometry_msgs/msg/WrenchStamped'
 PATCH_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
 #: messages encoded and written at a time
 WINDOW = 65536
 _NS = 1_000_000_000
-_PADS = (b'', b'\x00', b'\x00\x00', b'\x00\x00\x00')
-
-
-def _texts(key: str, column: Any, index: npt.NDArray[np.intp]) -> list[str]:
-    """``PatchEncoder``'s ``format_value`` of ``column`` at ``index``, for every index."""
-    if hasattr(column, 'tolist'):
-        array = np.asarray(column)
-        values = array[index].tolist()
-        if key != 'regime' and array.dtype.kind == 'f':
-            return list(map(float.__repr__, values))     # every element a Python float
-    else:
-        values = [column[int(i)] for i in index]
-    if key == 'regime':
-        names = {v: regime_text(int(v)) for v in set(values)}
-        return [names[v] for v in values]
-    return [repr(v) if isinstance(v, float) else str(v) for v in values]
 
 
 def parse_patches(words: Sequence[str] | str | None) -> int | None:
@@ -62,8 +52,325 @@ def parse_patches(words: Sequence[str] | str | None) -> int | None:
     raise ValueError(f'--patches {" ".join(parts)!r}: expected all, none or every N (N >= 1)')
 
 
+# --- ``<wheel>/patch`` in bulk ---------------------------------------------------------------
+#
+# A patch message is CDR: a string is a uint32 length, the UTF-8 bytes, a NUL and zeros to the
+# next multiple of 4 (the next field is a uint32), so all of a message but its last 0-3 bytes
+# is 4-byte words from its start. Each message is laid out in a row of words as blocks:
+# block 0 = the fixed head (encapsulation, stamp, frame id, level, name) and the message
+# text, block s = the fixed words before value s (hardware id and value count, key strings)
+# and value s, then the fixed tail (key 'model', the model name); a value's text is written
+# zero padded to the widest text of its kind (floats: 24 characters). Every block is then
+# copied to its message's byte offset as one numpy void element (a memcpy, whatever the
+# alignment), block by block left to right: the zeros a block writes past its text are
+# overwritten by the next block, and what a message writes past its end (at most the tail's
+# padding and one word) is rewritten last from the next message's head.
+
+_CHUNK = 4096           # messages (and floats a call: numpy temporaries stay heap-recycled)
+_FLOAT_WORDS = 7        # 24 characters at most ('-2.2250738585072014e-308'), NUL, padding
+_INT_WORDS = 6          # 20 characters at most ('-9223372036854775808'), NUL, padding
+_E_RANGE = 290          # |decimal exponent| formatted in numpy; beyond: float.__repr__
+_EPS = 1e-11            # decisions this close (in units of the 17th digit) go to repr
+_FAST = sys.byteorder == 'little' and sys.float_repr_style == 'short'
+_B8, _B24, _B40, _B64 = (np.uint64(b) for b in (8, 24, 40, 64))
+_MANTISSA = np.uint64((1 << 52) - 1)
+_scratch = threading.local()     # a word buffer kept between calls (fresh pages are slow)
+
+
+def _le(data: bytes) -> int:
+    return int.from_bytes(data, 'little')
+
+
+def _text_words(texts: Sequence[bytes], width: int = 3
+                ) -> tuple[npt.NDArray[np.uint64], npt.NDArray[np.int64]]:
+    """Texts of at most 8 * width bytes as width x n little-endian words, and the lengths."""
+    raw = b''.join(s.ljust(8 * width, b'\0') for s in texts)
+    words = np.frombuffer(raw, dtype='<u8').reshape(-1, width).T.copy()
+    return words, np.fromiter(map(len, texts), dtype=np.int64, count=len(texts))
+
+
+@cache
+def _tables() -> dict[str, Any]:
+    """The lookup tables of ``_float_texts`` and ``_int_texts`` (exact: Python integers)."""
+    t: dict[str, Any] = {}
+    p10 = []                      # p10[m + 331]: the smallest double >= 10**m
+    for m in range(-331, 332):
+        exact = Fraction(10) ** m
+        v = math.inf if m > 308 else float(exact)
+        if m <= 308 and Fraction(v) < exact:
+            v = math.nextafter(v, math.inf)
+        p10.append(v)
+    t['p10'] = np.asarray(p10)
+    t['lo'], t['hi'] = p10[331 - _E_RANGE], p10[332 + _E_RANGE]   # 1e-290 <= |x| < 1e291
+    rows = []                     # 10**k = th + tl (double-double), th = thh + thl (26 bits)
+    for k in range(-300, 321):    # index k + 300
+        exact = Fraction(10) ** k
+        hi = float(exact) if k <= 308 else 1.0
+        lo = float(exact - Fraction(hi)) if k <= 308 else 0.0
+        mant, exp = math.frexp(hi)
+        hh = math.ldexp(round(mant * 2 ** 26), exp - 26)
+        rows.append((hi, hh, hi - hh, lo))
+    t['th'], t['thh'], t['thl'], t['tl'] = (np.asarray(c) for c in zip(*rows, strict=True))
+    g = np.arange(10000)
+    t['lut4'] = sum(((g // 10 ** (3 - i)) % 10 + 48).astype(np.uint64) << np.uint64(8 * i)
+                    for i in range(4))                # 4 ASCII digits, the first in byte 0
+    t['tz4'] = sum(((g % d) == 0).astype(np.int64) for d in (10, 100, 1000, 10000))
+    # by (the '.' position q, the length n), index 25 q + n: the bytes before q, the '.'
+    # (if q < n), the bytes after q (up to n)
+    keys = [(q, n) for q in range(25) for n in range(25)]
+    for w in range(3):
+        def word(b: bytes, w: int = w) -> int:
+            return _le(b[8 * w:8 * w + 8])
+        t[f'before{w}'] = np.asarray([word(b'\xff' * q + bytes(24)) for q, n in keys],
+                                     dtype=np.uint64)
+        t[f'dot{w}'] = np.asarray([word(bytes(q) + b'.'[:int(q < n)] + bytes(24))
+                                   for q, n in keys], dtype=np.uint64)
+        t[f'after{w}'] = np.asarray([word(bytes(q + 1) + b'\xff' * (n - q - 1) + bytes(24))
+                                     for q, n in keys], dtype=np.uint64)
+    t['prefix'] = np.asarray([_le(b'-' * s + b'0' * u) for s in range(2) for u in range(8)],
+                             dtype=np.uint64)         # index 8 * negative + zeros
+    suffixes = [f'e{e:+03d}'.encode() for e in range(-400, 401)]     # index E + 400
+    t['exp'] = np.asarray([_le(s) for s in suffixes], dtype=np.uint64)
+    t['exp_len'] = np.asarray([len(s) for s in suffixes], dtype=np.int64)
+    # repr of +-2**e (normal), +-0.0, +-inf: index 2048 * negative + biased exponent
+    special = [repr(math.copysign(math.ldexp(1.0, b - 1023) if 0 < b < 2047
+                                  else (math.inf if b else 0.0), -1.0 if neg else 1.0))
+               .encode() for neg in (0, 1) for b in range(2048)]
+    t['pow2'], t['pow2_len'] = _text_words(special)
+    t['pow10'] = np.asarray([10 ** i for i in range(20)], dtype=np.uint64)
+    return t
+
+
+def _digit_words(m: npt.NDArray[np.int64]) -> tuple[npt.NDArray[Any], ...]:
+    """The 17 decimal digits of ``m`` (< 1e17) as ASCII in 3 little-endian words, and the
+    4-digit groups after the first digit."""
+    lut = _tables()['lut4']
+    d0 = m // 10 ** 16
+    r = m - d0 * 10 ** 16
+    h = r // 10 ** 8
+    lo = r - h * 10 ** 8
+    g1 = h // 10000
+    g2 = h - g1 * 10000
+    g3 = lo // 10000
+    g4 = lo - g3 * 10000
+    c1, c2, c3, c4 = lut[g1], lut[g2], lut[g3], lut[g4]
+    w0 = (d0.astype(np.uint64) + np.uint64(48)) | (c1 << _B8) | (c2 << _B40)
+    w1 = (c2 >> _B24) | (c3 << _B8) | (c4 << _B40)
+    return w0, w1, c4 >> _B24, g1, g2, g3, g4
+
+
+def _float_texts(values: npt.NDArray[Any]) -> tuple[npt.NDArray[np.uint64],
+                                                   npt.NDArray[np.int64]]:
+    """``repr`` of every float: (3 x n words, the ASCII text zero padded, little endian;
+    the lengths).
+
+    The digits are the shortest that read back as the value, the nearest to it if several
+    (as ``repr``): y = |x| 10**(16 - E) (E the decimal exponent, 1e16 <= y < 1e17) in
+    double-double arithmetic (error < 1e-14), then the nearest multiple of 100 (15 digits or
+    fewer: the interval of values that round to x is narrower than 23, so at most one lies
+    in it), of 10, or of 1 within the half gap y / 2f to the neighbouring doubles (f the
+    53-bit significand). A decision within ``_EPS`` of its threshold (a tie),
+    |x| outside 1e-290 .. 1e291 and NaN go to ``float.__repr__``; powers of two (a narrower
+    gap below), zeros and infinities come from a table of ``repr``."""
+    t = _tables()
+    x = np.ascontiguousarray(values, dtype=np.float64)
+    bits = x.view(np.uint64)
+    top = (bits >> np.uint64(52)).astype(np.int64)
+    neg = top >> 11
+    biased = top & 0x7FF
+    a = np.abs(x)
+    fast = (a >= t['lo']) & (a < t['hi'])
+    pow2 = (bits & _MANTISSA) == 0                 # with +-0 and +-inf
+    exact = fast & ~pow2
+    odd = not exact.all()
+    if odd:                                        # harmless values, replaced at the end
+        a[~exact] = 1.5
+        biased = np.where(exact, biased, 1023)
+    E = ((biased - 1023) * 78913) >> 18            # floor(log10(2) * binary exponent)
+    E += a >= t['p10'][E + 332]
+    k = 316 - E                                    # 10**(16 - E): index 16 - E + 300
+    th = t['th'][k]
+    p = a * th                                     # y = p + q (Dekker's product)
+    c = a * 134217729.0
+    ah = c - (c - a)
+    al = a - ah
+    thh, thl = t['thh'][k], t['thl'][k]
+    q = (((ah * thh - p) + ah * thl + al * thh) + al * thl) + a * t['tl'][k]
+    qf = np.floor(q)
+    phi = q - qf                                   # y = Y + phi
+    Y = p.astype(np.int64) + qf.astype(np.int64)
+    delta = p / (2.0 * ((bits & _MANTISSA) | np.uint64(1 << 52)).astype(np.float64))
+    y100 = Y // 100
+    r100 = Y - y100 * 100
+    dl = r100 + phi                                # to the multiple of 100 below
+    near = np.minimum(dl, 100.0 - dl)
+    ok15 = near < delta - _EPS
+    amb = np.abs(near - delta) <= _EPS
+    up15 = ok15 & (dl > 50.0)
+    r10 = r100 - (r100 // 10) * 10
+    dl = r10 + phi
+    near = np.minimum(dl, 10.0 - dl)
+    ok16 = near < delta - _EPS
+    not15 = ~ok15
+    use16 = not15 & ok16
+    use17 = not15 & ~ok16
+    amb |= not15 & ((np.abs(near - delta) <= _EPS) | (np.abs(dl - 5.0) < _EPS)
+                    | (use17 & (np.abs(phi - 0.5) < _EPS)))
+    M = ((y100 + up15) * 100 * ok15 + use16 * (Y - r10 + 10 * (dl > 5.0))
+         + use17 * (Y + (phi > 0.5)))
+    carry = M == 10 ** 17
+    M -= carry * (9 * 10 ** 16)
+    E += carry
+    w0, w1, w2, *_ = _digit_words(M)
+    ndig = 17 - use16
+    few = np.flatnonzero(ok15 | carry)             # trailing zeros to drop
+    if few.size:
+        *_, g1, g2, g3, g4 = _digit_words(M[few])
+        tz4 = t['tz4']
+        ndig[few] = 17 - (tz4[g4] + (g4 == 0) * (tz4[g3] + (g3 == 0)
+                                                  * (tz4[g2] + (g2 == 0) * tz4[g1])))
+    # A: 1 <= |x| < 1e16 digits '.' digits; B: 1e-4 <= |x| < 1 '0.' zeros digits;
+    # C: digit '.' digits 'e' exponent ('.' only for two digits or more). The digits after
+    # a prefix ('-', and the zeros of B), then a '.' after the first (B: the first '0')
+    A = (E >= 0) & (E <= 15)
+    B = (E < 0) & (E >= -4)
+    u = B * -E
+    n = (neg + A * np.maximum(ndig + 1, E + 3) + B * (u + ndig + 1)
+         + (~A & ~B) * (ndig + (ndig > 1)))
+    at = (neg + 1 + A * E) * 25 + n
+    s8 = ((u + neg) * 8).astype(np.uint64)
+    t8 = s8 + _B8
+    r8, r8b = _B64 - s8, _B64 - t8
+    pfx = t['prefix'][neg * 8 + u]
+    X = np.empty((3, x.size), dtype=np.uint64)
+    X[0] = ((((w0 << s8) | pfx) & t['before0'][at]) | t['dot0'][at]
+            | (((w0 << t8) | (pfx << _B8)) & t['after0'][at]))
+    X[1] = ((((w1 << s8) | (w0 >> r8)) & t['before1'][at]) | t['dot1'][at]
+            | (((w1 << t8) | (w0 >> r8b)) & t['after1'][at]))
+    X[2] = ((((w2 << s8) | (w1 >> r8)) & t['before2'][at]) | t['dot2'][at]
+            | (((w2 << t8) | (w1 >> r8b)) & t['after2'][at]))
+    ce = np.flatnonzero(~A & ~B & exact)
+    if ce.size:                                    # the exponent after the digits
+        e = E[ce] + 400
+        sx = t['exp'][e]
+        end = n[ce]
+        w = end >> 3
+        b = ((end & 7) * 8).astype(np.uint64)
+        X[w, ce] |= sx << b
+        X[np.minimum(w + 1, 2), ce] |= (sx >> (_B64 - b)) * (w < 2)
+        n[ce] = end + t['exp_len'][e]
+    fall = np.flatnonzero(amb & exact)
+    if odd:
+        table = np.flatnonzero(pow2)
+        key = top[table]                           # sign and biased exponent
+        X[:, table] = t['pow2'][:, key]
+        n[table] = t['pow2_len'][key]
+        fall = np.concatenate((fall, np.flatnonzero(~fast & ~pow2)))
+    if fall.size:
+        X[:, fall], n[fall] = _text_words([repr(v).encode() for v in x[fall].tolist()])
+    return X, n
+
+
+def _int_texts(values: npt.NDArray[Any]) -> tuple[npt.NDArray[np.uint64],
+                                                 npt.NDArray[np.int64]]:
+    """``str`` of every integer (any numpy integer type), as ``_float_texts``."""
+    t = _tables()
+    count = values.size
+    if values.dtype.kind == 'u':
+        mag = values.astype(np.uint64)
+        neg = np.zeros(count, dtype=np.int64)
+    else:
+        signed = values.astype(np.int64)
+        neg = (signed < 0).astype(np.int64)
+        mag = signed.view(np.uint64) * (1 - 2 * neg).view(np.uint64)  # mod 2**64: exact
+    top = mag // np.uint64(10 ** 16)
+    rest = (mag - top * np.uint64(10 ** 16)).astype(np.int64)
+    groups = [top.astype(np.int64)] + [rest // d % 10000 for d in (10 ** 12, 10 ** 8, 10 ** 4, 1)]
+    digits = np.stack([t['lut4'][g] for g in groups], axis=1).astype('<u4').view(np.uint8)
+    nd = np.maximum(np.searchsorted(t['pow10'], mag, side='right'), 1)
+    chars = np.concatenate((digits, np.zeros((count, 1), np.uint8),
+                            np.full((count, 1), ord('-'), np.uint8)), axis=1)
+    col = np.arange(24)
+    src = (20 - nd - neg)[:, None] + col                     # digits after the '-'
+    src = np.where(col >= (nd + neg)[:, None], 20, src)      # NUL after them
+    src = np.where((col == 0) & (neg[:, None] == 1), 21, src)
+    text = np.ascontiguousarray(np.take_along_axis(chars, src, axis=1))
+    return text.view('<u8').T.copy(), nd + neg
+
+
+def _str_words(texts: Sequence[str]) -> tuple[npt.NDArray[np.uint32], npt.NDArray[np.int64]]:
+    """Texts (UTF-8) as rows of zero padded little-endian words, room for the NUL; lengths."""
+    data = [s.encode() for s in texts]
+    lens = np.fromiter(map(len, data), dtype=np.int64, count=len(data))
+    width = (int(lens.max(initial=0)) + 4) // 4
+    raw = b''.join(d.ljust(4 * width, b'\0') for d in data)
+    return np.frombuffer(raw, dtype='<u4').reshape(len(data), width), lens
+
+
+def _codes(values: npt.NDArray[Any]) -> tuple[npt.NDArray[Any], npt.NDArray[np.intp]]:
+    """``np.unique(values, return_inverse=True)``, without sorting for a small range."""
+    if values.size and values.dtype.itemsize <= 2:
+        v = values.astype(np.intp)
+        low = int(v.min())
+        present = np.flatnonzero(np.bincount(v - low))
+        lut = np.zeros(int(present[-1]) + 1, dtype=np.intp)
+        lut[present] = np.arange(present.size)
+        return (present + low).astype(values.dtype), lut[v - low]
+    codes, inverse = np.unique(values, return_inverse=True)
+    return codes, inverse.reshape(-1)
+
+
+def _cdr_string(text: str) -> bytes:
+    """A CDR string at a 4-byte boundary, padded to the next one."""
+    data = text.encode()
+    return (struct.pack('<I', len(data) + 1) + data + b'\0').ljust((len(data) + 8) // 4 * 4,
+                                                                  b'\0')
+
+
+class _Values:
+    """How the values of one column become texts (the node's ``format_value`` of
+    ``column.item(i)``): ``texts(rows)`` gives (words, lengths) of the samples ``rows`` of
+    the encoded index, words as 3 x n uint64 (floats and integers) or n x width uint32."""
+
+    def __init__(self, key: str, column: Any, index: npt.NDArray[np.intp]) -> None:
+        array = column.reshape(-1) if type(column) is np.ndarray and _FAST else None
+        kind = array.dtype.kind if array is not None else ''
+        self.kind = 'text'
+        if array is not None and key != 'regime' and kind in 'fiu' \
+                and array.dtype.itemsize <= 8:
+            self.kind = 'float' if kind == 'f' else 'int'
+            self.values, self.index = array, index    # taken a chunk at a time
+            self.width = _FLOAT_WORDS if kind == 'f' else _INT_WORDS
+            return
+        if array is not None and (kind == 'b' or key == 'regime' and kind in 'iu'):
+            codes, inverse = _codes(array[index])     # a few distinct values
+            texts = [format_value(key, c) for c in codes.tolist()]
+        else:                                         # value by value, as the node
+            get = column.item if hasattr(column, 'item') else column.__getitem__
+            texts = [format_value(key, get(i)) for i in index.tolist()]
+            inverse = np.arange(len(texts))
+        self.table, self.lens = _str_words(texts)
+        self.inverse = inverse
+        self.width = self.table.shape[1]
+
+    def texts(self, rows: slice) -> tuple[npt.NDArray[Any], npt.NDArray[np.int64]]:
+        if self.kind == 'float':
+            return _float_texts(self.values[self.index[rows]])
+        if self.kind == 'int':
+            return _int_texts(self.values[self.index[rows]])
+        inverse = self.inverse[rows]
+        return self.table[inverse], self.lens[inverse]
+
+
+def _void(buffer: Any, itemsize: int, count: int, offset: int = 0, stride: int = 1
+          ) -> npt.NDArray[np.void]:
+    """``count`` elements of ``itemsize`` raw bytes of ``buffer`` every ``stride`` bytes."""
+    return np.ndarray((count,), dtype=np.dtype((np.void, itemsize)), buffer=buffer,
+                      offset=offset, strides=(stride,))
+
+
 class PatchBatchEncoder:
-    """``PatchEncoder.encode`` for many samples at once (same bytes)."""
+    """``PatchEncoder.encode`` for many samples at once (the same bytes)."""
 
     def __init__(self, name: str, hardware_id: str, frame_id: str) -> None:
         self.name = name
@@ -72,86 +379,118 @@ class PatchBatchEncoder:
 
     def encode(self, t_ns: npt.ArrayLike, columns: Mapping[str, Any],
                index: npt.ArrayLike, model: str) -> list[bytes]:
-        """The messages of samples ``index`` of ``columns`` with stamps ``t_ns``."""
-        idx = np.asarray(index, dtype=np.intp)
-        stamps = np.asarray(t_ns, dtype=np.int64)
-        n = idx.size
-        keys = (*columns, 'model')
-        enc = SingleStatusEncoder(self.name, self.hardware_id, keys, self.frame_id)
-        texts = [_texts(k, c, idx) for k, c in columns.items()]
-        texts.append([model] * n)
-        message = texts[list(columns).index('regime')] if 'regime' in columns else [''] * n
-        slots = [message, *texts]
-        blobs: list[bytes] = []
-        lengths: list[npt.NDArray[np.int64]] = []
-        for slot in slots:
-            blob = ''.join(slot).encode()
-            lens = np.fromiter(map(len, slot), dtype=np.int64, count=n)
-            if len(blob) != int(lens.sum()):   # not ASCII: the encoder, one by one
-                return self._one_by_one(enc, stamps, slots, n)
-            blobs.append(blob)
-            lengths.append(lens)
-        if not n:
-            return []
-        # the fixed prefix: encapsulation, stamp, frame id, level 0, name (encoder's pieces)
-        frame, r0 = enc._frame
-        prefix = CDR_LE + b'\x00' * 8 + frame + b'\x00' + enc._name.chunks[r0]
-        r = (r0 + len(enc._name.chunks[r0])) & 3
-        lead = _PADS[-r & 3]              # before the message text's length
-        # before each later slot's length: choices by the residue after the previous text
-        hw, n_values = enc._hardware_id.chunks, enc._n_values
-        gaps: list[tuple[bytes, ...]] = []
-        first_key = enc._keys[0].chunks[0]
-        first_key = first_key + _PADS[-len(first_key) & 3]
-        gaps.append(tuple(hw[q] + _PADS[-(q + len(hw[q])) & 3] + n_values + first_key
-                          for q in range(4)))
-        for key in enc._keys[1:]:
-            gaps.append(tuple(key.chunks[q] + _PADS[-(q + len(key.chunks[q])) & 3]
-                              for q in range(4)))
-        # sizes and offsets: prefix, lead, then per slot [len u32, text, NUL] and a gap
-        size = np.full(n, len(prefix) + len(lead), dtype=np.int64)
-        data_at: list[npt.NDArray[np.int64]] = []
-        gap_at: list[tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]] = []
-        for s, lens in enumerate(lengths):
-            data_at.append(size.copy())
-            size += 4 + lens + 1
-            if s < len(gaps):
-                residue = (5 + lens) & 3
-                gap_len = np.asarray([len(g) for g in gaps[s]], dtype=np.int64)[residue]
-                gap_at.append((size.copy(), residue))
-                size += gap_len
-        ends = np.cumsum(size)
-        starts = ends - size
-        out = np.zeros(int(ends[-1]), dtype=np.uint8)
-        base = np.frombuffer(prefix, dtype=np.uint8)
-        out[starts[:, None] + np.arange(base.size)] = base
-        stamp = np.zeros((n, 2), dtype='<u4')
-        stamp[:, 0] = (stamps // _NS).astype('<i4').view('<u4')
-        stamp[:, 1] = (stamps % _NS).astype('<u4')
-        out[(starts + 4)[:, None] + np.arange(8)] = stamp.view(np.uint8).reshape(n, 8)
-        for s, lens in enumerate(lengths):
-            at = starts + data_at[s]
-            out[at[:, None] + np.arange(4)] = (lens + 1).astype('<u4').view(np.uint8) \
-                .reshape(n, 4)
-            total = int(lens.sum())
-            if total:
-                first = np.cumsum(lens) - lens
-                dest = np.repeat(at + 4 - first, lens) + np.arange(total)
-                out[dest] = np.frombuffer(blobs[s], dtype=np.uint8)
-            if s < len(gaps):
-                where, residue = gap_at[s]
-                for q in range(4):
-                    sel = np.flatnonzero(residue == q)
-                    piece = np.frombuffer(gaps[s][q], dtype=np.uint8)
-                    if sel.size and piece.size:
-                        out[(starts[sel] + where[sel])[:, None] + np.arange(piece.size)] = piece
-        raw = out.tobytes()
-        return [raw[a:b] for a, b in zip(starts.tolist(), ends.tolist(), strict=True)]
+        """The messages of samples ``index`` of ``columns`` with stamps ``t_ns``, one bytes
+        object each (``encode_packed`` cut at its lengths)."""
+        raw, lengths = self.encode_packed(t_ns, columns, index, model)
+        view = memoryview(raw.data)
+        ends = np.cumsum(lengths).tolist()
+        return [view[a:b].tobytes() for a, b in zip([0, *ends], ends, strict=False)]
 
-    def _one_by_one(self, enc: SingleStatusEncoder, stamps: npt.NDArray[np.int64],
-                    slots: list[list[str]], n: int) -> list[bytes]:
-        return [enc.encode(int(stamps[j]), 0, slots[0][j], [s[j] for s in slots[1:]])
-                for j in range(n)]
+    def encode_packed(self, t_ns: npt.ArrayLike, columns: Mapping[str, Any],
+                      index: npt.ArrayLike, model: str
+                      ) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.int64]]:
+        """The same messages back to back in one buffer (a uint8 array: ``bytes(raw)`` or
+        ``raw.tobytes()`` copies it), and their lengths (int64): message k is
+        ``raw[o[k]:o[k] + lengths[k]]``, ``o`` the exclusive cumulative sum of the lengths.
+
+        Message k is ``PatchEncoder.encode(t_ns[k], columns, index[k], model)``: the values
+        as the node formats them (``repr`` of floats, ``str`` of integers, regimes by name;
+        other columns value by value with the node's ``format_value``)."""
+        idx = np.asarray(index, dtype=np.intp).reshape(-1)
+        stamps = np.asarray(t_ns, dtype=np.int64).reshape(-1)
+        if stamps.size != idx.size:
+            raise ValueError(f'{stamps.size} stamps for {idx.size} samples: expected one '
+                             'stamp a sample')
+        n = idx.size
+        sec = stamps // _NS
+        if n and (sec.min() < -2 ** 31 or sec.max() >= 2 ** 31):   # as the node
+            bad = int(stamps[(sec < -2 ** 31) | (sec >= 2 ** 31)][0])
+            struct.pack('<iI', bad // _NS, bad % _NS)               # raises struct.error
+        keys = (*columns, 'model')
+        values = [_Values(k, c, idx) for k, c in columns.items()]
+        message = values[list(columns).index('regime')] if 'regime' in columns else None
+        slots = [message, *values]
+        # the fixed words before each slot's value, and the tail
+        head = (CDR_LE + bytes(8) + _cdr_string(self.frame_id) + struct.pack('<I', 1)
+                + bytes(4) + _cdr_string(self.name))
+        count = _cdr_string(self.hardware_id) + struct.pack('<I', len(keys))
+        before = [head] + [count + _cdr_string(k) for k in keys[:1] if columns] \
+            + [_cdr_string(k) for k in keys[1:-1]]
+        tail = (b'' if columns else count) + _cdr_string('model') + _cdr_string(model)
+        trim = -(len(model.encode()) + 1) & 3         # the last string's padding: not sent
+        fixed = [len(b) // 4 for b in before]
+        text_width = [s.width if s is not None else 1 for s in slots]
+        width = [f + 1 + w for f, w in zip(fixed, text_width, strict=True)]
+        col = np.cumsum([0, *width]).tolist()         # block s: words col[s]:col[s + 1]
+        exact = [w > _FLOAT_WORDS for w in text_width]     # long texts: no zeros past them
+        bound = 4 * (col[-1] + len(tail) // 4)        # bytes a message takes at most
+        out = np.empty(n * bound + bound, dtype=np.uint8)
+        lengths = np.empty(n, dtype=np.int64)
+        if not n:
+            return out[:0], lengths
+        rows_buf = getattr(_scratch, 'words', None)
+        need = min(n, _CHUNK) * col[-1]
+        if rows_buf is None or rows_buf.size < need:
+            rows_buf = _scratch.words = np.empty(max(need, _CHUNK * 160), dtype=np.uint32)
+        stride = 4 * col[-1]
+        buf = rows_buf[:need].reshape(-1, col[-1])
+        for s, b in enumerate(before):               # the fixed words (and zero padding)
+            buf[:, col[s]:col[s + 1]] = 0
+            buf[:, col[s]:col[s] + fixed[s]] = np.frombuffer(b, dtype='<u4')
+        srcs = [_void(rows_buf, 4 * w, buf.shape[0], 4 * c0, stride)
+                for w, c0 in zip(width, col, strict=False)]
+        dsts = [_void(out, 4 * w, out.size - 4 * w + 1) for w in width]
+        tail_v = np.frombuffer(tail, dtype=np.dtype((np.void, len(tail))))
+        tail_dst = _void(out, len(tail), out.size - len(tail) + 1)
+        start = 0
+        for lo in range(0, n, _CHUNK):
+            rows = slice(lo, min(n, lo + _CHUNK))
+            c = rows.stop - lo
+            buf[:c, 1] = (sec[rows] & 0xFFFFFFFF).astype(np.uint32)   # the stamp
+            buf[:c, 2] = (stamps[rows] - sec[rows] * _NS).astype(np.uint32)
+            offsets = []
+            at = np.zeros(c, dtype=np.int64)
+            for s, slot in enumerate(slots):
+                offsets.append(at)
+                f = col[s] + fixed[s]
+                if slot is None:                      # no regime: the message text ''
+                    lens = np.zeros(c, dtype=np.int64)
+                    buf[:c, f + 1] = 0
+                else:
+                    words, lens = slot.texts(rows)
+                    if words.dtype == np.uint64:      # floats, integers: 3 x c words
+                        for w in range(3):
+                            buf[:c, f + 1 + 2 * w:f + 3 + 2 * w] = \
+                                words[w].view('<u4').reshape(c, 2)
+                    else:
+                        buf[:c, f + 1:f + 1 + words.shape[1]] = words
+                buf[:c, f] = lens + 1
+                at = at + fixed[s] + 1 + (lens + 4) // 4
+            size = 4 * at + len(tail) - trim
+            lengths[rows] = size
+            starts = start + np.cumsum(size) - size
+            # how far a message's writes reach past its end: zeros after a text, padding
+            reach = max([trim] + [int((4 * (o + w) - size).max())
+                                  for o, w, e in zip(offsets, width, exact, strict=True)
+                                  if not e])
+            spill = -(-reach // 4)
+            if spill > fixed[0]:
+                raise AssertionError(f'patch blocks reach {spill} words into the next')
+            for s, (o, src, dst) in enumerate(zip(offsets, srcs, dsts, strict=True)):
+                if exact[s]:                           # by the number of words written
+                    used = (offsets[s + 1] if s + 1 < len(offsets) else at) - o
+                    for w in np.unique(used).tolist():
+                        sel = np.flatnonzero(used == w)
+                        _void(out, 4 * w, out.size - 4 * w + 1)[starts[sel] + 4 * o[sel]] = \
+                            _void(rows_buf, 4 * w, c, 4 * col[s], stride)[sel]
+                else:
+                    dst[starts + 4 * o] = src[:c]
+            tail_dst[starts + 4 * at] = tail_v
+            if spill:                                  # the heads written over
+                _void(out, 4 * spill, out.size - 4 * spill + 1)[starts] = \
+                    _void(rows_buf, 4 * spill, c, 0, stride)
+            start += int(size.sum())
+        return out[:start], lengths
 
 
 def write_bag(replay: Any, out: str | Path, *, node_name: str = 'tyre_node',
