@@ -1,13 +1,16 @@
-"""Replay throughput: wheel samples per second through ``tyre-ros replay``'s engine and
-output for recordings of N wheel samples (4 wheels x N/4 ticks, 4 N Float64 input
-messages), beside decoding the same bag message by message with mcap-ros2-support (the
-reference ratio). Each run is a fresh process, so its peak RSS is its own.
+"""Replay throughput: wheel samples per second through ``tyre-ros replay``'s streaming path
+(``replay.stream``: bag -> bag, window by window) for recordings of N wheel samples (4
+wheels x N/4 ticks, 4 N Float64 input messages), beside decoding the same bag message by
+message with mcap-ros2-support (the reference ratio). Each run is a fresh process, so its
+peak RSS is its own.
 
-Runs: exact (the node's scalar path) with every patch, exact without patches
-(``--patches none``: bag -> bag of wrenches), ``--fast`` (numpy path) with every patch;
-``--dynamics`` adds ``dynamics: relaxation`` (sequential, call by call, with every patch).
+Runs: exact (the node's scalar path) without patches (``--patches none``: bag -> bag of
+wrenches), exact with every patch, ``--fast`` (numpy path) with every patch; ``--dynamics``
+adds ``dynamics: relaxation`` (sequential in time, the state carried across windows),
+without and with patches; ``--whole`` the whole-bag path (``engine.run_replay`` +
+``fast_output.write_bag``: live changes, timer, ``--csv``) for comparison.
 
-    python bench/bench_replay.py [--samples 1000000 [10000000 ...]] [--dynamics]
+    python bench/bench_replay.py [--samples 1000000 [10000000 ...]] [--dynamics] [--whole]
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from tyre_ros.bag import BagWriter, open_bag
 from tyre_ros.replay.engine import run_replay
 from tyre_ros.replay.fast_output import write_bag
 from tyre_ros.replay.inputs import resolve
+from tyre_ros.replay.stream import stream_replay
 
 WHEELS = ('fl', 'fr', 'rl', 'rr')
 INPUTS = ('speed', 'slip', 'alpha', 'fz')
@@ -62,15 +66,24 @@ def make_recording(path: Path, samples: int) -> float:
 
 
 def _run(rec: str, out: str, exact: bool, dynamics: str, patches: int | None,
-         queue: Any) -> None:
+         path: str, queue: Any) -> None:
     t0 = time.perf_counter()
     with open_bag(rec) as bag:
-        replay = run_replay(bag, resolve(bag), exact=exact, overrides={'dynamics': dynamics})
-    t1 = time.perf_counter()
-    counts = write_bag(replay, out, patches=patches)
-    t2 = time.perf_counter()
+        layout = resolve(bag)
+        if path == 'stream':
+            report = stream_replay(bag, layout, out, exact=exact, patches=patches,
+                                   overrides={'dynamics': dynamics})
+            assert report is not None, 'the run did not stream'
+            samples, written = report.samples, sum(report.counts.values())
+            t1 = t2 = time.perf_counter()
+        else:
+            replay = run_replay(bag, layout, exact=exact, overrides={'dynamics': dynamics})
+            t1 = time.perf_counter()
+            counts = write_bag(replay, out, patches=patches)
+            t2 = time.perf_counter()
+            samples, written = replay.samples, sum(counts.values())
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # MiB (Linux: KiB)
-    queue.put((replay.samples, t1 - t0, t2 - t0, rss, sum(counts.values())))
+    queue.put((samples, t1 - t0, t2 - t0, rss, written))
 
 
 def run_in_child(*args: Any) -> tuple[int, float, float, float, int]:
@@ -103,7 +116,10 @@ def main() -> None:
                         help='messages decoded with mcap-ros2-support (rate extrapolated)')
     parser.add_argument('--dynamics', action='store_true',
                         help='also replay with dynamics: relaxation')
-    parser.add_argument('--only', choices=('wrenches', 'patches', 'fast'),
+    parser.add_argument('--whole', action='store_true',
+                        help='also the whole-bag path (engine.run_replay + write_bag)')
+    parser.add_argument('--only', choices=('wrenches', 'patches', 'fast', 'dynamics',
+                                           'dynamics-patches', 'whole'),
                         help='only this run (the longer recordings)')
     args = parser.parse_args()
     for samples in args.samples:
@@ -112,19 +128,29 @@ def main() -> None:
             write_s = make_recording(rec, samples)
             print(f'recording: {samples:,} wheel samples = {samples * 4:,} messages, '
                   f'written in {write_s:.1f} s')
-            runs = [('wrenches', 'exact, --patches none', True, 'steady', 0),
-                    ('patches', 'exact, every patch', True, 'steady', None),
-                    ('fast', '--fast, every patch', False, 'steady', None)]
+            runs = [('wrenches', 'exact, --patches none', True, 'steady', 0, 'stream'),
+                    ('patches', 'exact, every patch', True, 'steady', None, 'stream'),
+                    ('fast', '--fast, every patch', False, 'steady', None, 'stream')]
             if args.dynamics:
-                runs.append(('dynamics', 'relaxation, every patch', True, 'relaxation', None))
-            for key, label, exact, dynamics, patches in runs:
+                runs.append(('dynamics', 'relaxation, --patches none', True, 'relaxation', 0,
+                             'stream'))
+                runs.append(('dynamics-patches', 'relaxation, every patch', True,
+                             'relaxation', None, 'stream'))
+            if args.whole:
+                runs.append(('whole', 'whole-bag path, no patches', True, 'steady', 0,
+                             'whole'))
+            for key, label, exact, dynamics, patches, path in runs:
                 if args.only and key != args.only:
                     continue
                 n, t_eval, t_all, rss, written = run_in_child(
-                    str(rec), str(Path(tmp) / f'out_{key}'), exact, dynamics, patches)
-                print(f'  replay {label:24s}: {n / t_eval:10,.0f} samples/s read+aligned+'
-                      f'evaluated ({t_eval:.1f} s); bag->bag {n / t_all:10,.0f} samples/s '
-                      f'({t_all:.1f} s, {written:,} messages); peak RSS {rss:,.0f} MiB')
+                    str(rec), str(Path(tmp) / f'out_{key}'), exact, dynamics, patches, path)
+                if path == 'stream':
+                    print(f'  stream {label:26s}: bag->bag {n / t_all:10,.0f} samples/s '
+                          f'({t_all:.2f} s, {written:,} messages); peak RSS {rss:,.0f} MiB')
+                else:
+                    print(f'  {label:33s}: {n / t_eval:10,.0f} samples/s read+aligned+'
+                          f'evaluated ({t_eval:.1f} s); bag->bag {n / t_all:10,.0f} '
+                          f'samples/s ({t_all:.1f} s); peak RSS {rss:,.0f} MiB')
             rate = decode_rate(rec, args.decode_sample)
             print(f'  mcap-ros2-support decode      : {rate:10,.0f} messages/s = '
                   f'{rate / 4:10,.0f} wheel samples/s (4 messages each; first '

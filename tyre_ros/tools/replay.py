@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 from collections.abc import Mapping
 from typing import Any
@@ -21,6 +22,7 @@ from tyre_ros.replay.engine import Replay, run_replay
 from tyre_ros.replay.fast_output import parse_patches, write_bag
 from tyre_ros.replay.inputs import plausibility_warnings, resolve
 from tyre_ros.replay.output import write_csv
+from tyre_ros.replay.stream import stream_replay
 from tyre_ros.replay.vehicle import (
     add_vehicle_options,
     compare_vehicle_wrench,
@@ -127,6 +129,32 @@ def run(args: argparse.Namespace) -> int:
     return run_many(args, run_one)
 
 
+def _streamed(args: argparse.Namespace, bag: Any, layout: Any, report: Any) -> int:
+    """The report of a streamed replay (``replay.stream``), as ``run_one`` prints it."""
+    for warning in report.warnings:
+        print(f'tyre-ros replay: warning: {warning}', file=sys.stderr)
+    if report_skips(bag, 'replay', args.strict):
+        shutil.rmtree(args.out, ignore_errors=True)   # --strict: nothing written
+        return 1
+    skipped = bag.skip_summary()
+    if isinstance(getattr(args, 'summary', None), dict):   # several bags: the totals
+        args.summary.update(samples=report.samples, messages=sum(report.counts.values()))
+    print(f'tyre-ros replay: {report.samples} wheel samples from {args.bag} '
+          f'({", ".join(layout.wheels)}; publish_on={report.policy}; '
+          f'1 parameter segment(s); streamed in {report.windows} window(s)) -> {args.out}',
+          file=sys.stderr)
+    for note in report.notes:
+        print(f'  {note}', file=sys.stderr)
+    for topic, count in sorted(report.counts.items()):
+        print(f'  {topic}: {count}', file=sys.stderr)
+    if skipped:
+        print(f'  warning: input incomplete: skipped {skipped}', file=sys.stderr)
+    if report.invalid:
+        print(f'  {report.invalid} invalid sample(s) published no wrench (see --csv status)',
+              file=sys.stderr)
+    return 0
+
+
 def run_one(args: argparse.Namespace) -> int:
     """One bag (``args.bag``, a path) to ``args.out``."""
     try:
@@ -147,6 +175,14 @@ def run_one(args: argparse.Namespace) -> int:
             layout = replay.layout
         else:
             layout = resolve(bag, args.maps, args.wheels, args.namespace)
+            if not (args.csv or args.compare):   # window by window, when the run allows
+                streamed = stream_replay(bag, layout, args.out, overrides=overrides,
+                                         use_recorded=not args.ignore_recorded_params,
+                                         exact=not args.fast, patches=patches,
+                                         progress=progress)
+                if streamed is not None:
+                    progress.done()
+                    return _streamed(args, bag, layout, streamed)
             replay = run_replay(bag, layout, overrides=overrides,
                                 use_recorded=not args.ignore_recorded_params,
                                 exact=not args.fast, progress=progress)
