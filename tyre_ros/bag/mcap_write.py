@@ -78,7 +78,6 @@ _U16_MAX, _U32_MAX = 0xFFFF, 0xFFFF_FFFF
 MESSAGE_HEAD_FIELDS: Final = [('op', 'u1'), ('record_len', '<u8'), ('channel', '<u2'),
                               ('sequence', '<u4'), ('log_time', '<u8'), ('publish_time', '<u8')]
 MESSAGE_HEAD_SIZE: Final = _MESSAGE_HEAD.size   # 31
-_HEAD_CHECKED = 23                                # opcode .. log time (sequence not read)
 
 
 class Sink(Protocol):
@@ -117,10 +116,11 @@ def message_heads(records: Any, sizes: npt.ArrayLike
         head: npt.NDArray[Any] = np.ndarray((n,), dtype=head_dtype, buffer=buf,
                                             strides=(int(size[0]),))
     else:
-        starts = np.cumsum(size) - size
-        raw = buf[starts[:, None] + np.arange(_HEAD_CHECKED)]
-        head = np.zeros(n, dtype=head_dtype)
-        head.view(np.uint8).reshape(n, MESSAGE_HEAD_SIZE)[:, :_HEAD_CHECKED] = raw
+        starts = np.cumsum(size) - size     # each head: one element of a byte-strided view
+        heads: npt.NDArray[Any] = np.ndarray((buf.size - MESSAGE_HEAD_SIZE + 1,),
+                           dtype=np.dtype((np.void, MESSAGE_HEAD_SIZE)), buffer=buf,
+                           strides=(1,))
+        head = heads[starts].view(head_dtype)
     bad = np.flatnonzero((head['op'] != OP_MESSAGE)
                          | (head['record_len'] != (size - _PREFIX.size).astype(np.uint64)))
     if bad.size:

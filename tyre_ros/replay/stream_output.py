@@ -10,8 +10,9 @@ Wrenches are never a bytes object each: a wheel's WrenchStamped records are fixe
 frame id), so the window's MCAP Message records (head, CDR) are one numpy structured array,
 handed to ``BagWriter.write_records``; the writer thread chunks, indexes, compresses and
 writes them while the caller computes the next window (memory: the queue's bound; the
-buffers come back to a pool once written). Patches (``PatchBatchEncoder``) and patch values
-stay bytes per message and are laid out around them.
+buffers come back to a pool once written). Patches (``PatchBatchEncoder.encode_packed``: one
+buffer of payloads) and patch values get their record heads as one structured array; heads
+and payloads are scattered into the window's buffer by numpy, one copy per payload length.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ from tyre_ros.replay.fast_output import (
     WRENCH_TYPE,
     PatchBatchEncoder,
     _patch_forms,
+    _void,
     _patch_values_encoder,
 )
 
@@ -83,7 +85,7 @@ class _Source:
     wheel: _Wheel
     kind: int                               # 0 wrench, 1 patch, 2 patch_values
     t: npt.NDArray[np.int64]
-    records: Any = None                     # patches: the Message records, back to back
+    records: Any = None                     # patches: (heads, payloads, payload lengths)
     sizes: npt.NDArray[np.int64] | None = None
     cols: Sequence[npt.NDArray[np.float64]] = ()   # wrenches: the six values
 
@@ -257,8 +259,8 @@ class WindowWriter:
                 tp = t[chosen]
                 at = np.arange(chosen.size)
                 if self._strings:
-                    datas = wheel.encoder.encode(tp, patch, at, self.model_kind)
-                    out.append(self._bytes_source(1, wheel, tp, datas))
+                    packed = wheel.encoder.encode_packed(tp, patch, at, self.model_kind)
+                    out.append(self._bytes_source(1, wheel, tp, packed))
                 if self._numeric:
                     datas = _patch_values_encoder(tp, patch, at)(at)
                     out.append(self._bytes_source(2, wheel, tp, datas))
@@ -283,12 +285,19 @@ class WindowWriter:
         return out
 
     def _bytes_source(self, kind: int, wheel: _Wheel, t: npt.NDArray[np.int64],
-                      datas: list[bytes]) -> _Source:
-        """Message records around per-message bytes (patches)."""
-        n = len(datas)
+                      datas: list[bytes] | tuple[npt.NDArray[np.uint8], npt.NDArray[np.int64]]
+                      ) -> _Source:
+        """Message records around per-message payloads (patches): a list of bytes, or
+        ``encode_packed``'s (buffer, lengths). The heads are one structured array; the merge
+        lays heads and payloads out in numpy."""
+        if isinstance(datas, tuple):
+            payload, lengths = datas
+        else:
+            payload = np.frombuffer(b''.join(datas), dtype=np.uint8)
+            lengths = np.fromiter(map(len, datas), dtype=np.int64, count=len(datas))
+        n = lengths.size
         cid, first = self._writer.claim_sequences(wheel.topics[kind], n)
         wheel.counts[kind] += n
-        lengths = np.fromiter(map(len, datas), dtype=np.int64, count=n)
         head = np.empty(n, dtype=_HEAD)
         head['op'] = OP_MESSAGE
         head['record_len'] = MESSAGE_HEAD_SIZE - 9 + lengths
@@ -296,12 +305,7 @@ class WindowWriter:
         head['sequence'] = np.arange(first, first + n, dtype=np.int64) & _U32
         head['log_time'] = t
         head['publish_time'] = t
-        raw = head.tobytes()
-        parts: list[bytes] = [b''] * (2 * n)
-        parts[0::2] = [raw[i:i + MESSAGE_HEAD_SIZE]
-                       for i in range(0, len(raw), MESSAGE_HEAD_SIZE)]
-        parts[1::2] = datas
-        return _Source(wheel, kind, t, b''.join(parts), MESSAGE_HEAD_SIZE + lengths)
+        return _Source(wheel, kind, t, (head, payload, lengths), MESSAGE_HEAD_SIZE + lengths)
 
     def _merge(self, sources: list[_Source]
                ) -> tuple[Any, npt.NDArray[np.int64], npt.NDArray[np.uint8] | None]:
@@ -310,23 +314,34 @@ class WindowWriter:
         if all(s.kind == 0 for s in sources) and len(
                 {s.wheel.dtype.itemsize for s in sources}) == 1:
             return self._merge_wrenches(sources)
-        parts = [self._records_of(s) for s in sources]
-        if len(parts) == 1:
-            return (*parts[0], None)
-        sizes = np.concatenate([p[1] for p in parts])
+        sizes = np.concatenate([self._sizes_of(s) for s in sources])
         order = np.argsort(np.concatenate([s.t for s in sources]), kind='stable')
-        # records of several sizes: one buffer in source order, then runs of it in order
-        # (patches: their encoding costs ~100x this; wrenches of frame ids of two lengths)
-        joined = b''.join(p[0] for p in parts)
-        starts = np.cumsum(sizes) - sizes
-        begin = starts[order]
-        end = begin + sizes[order]
-        cut = np.flatnonzero(begin[1:] != end[:-1]) + 1    # where a run of the buffer ends
-        run_begin = begin[np.concatenate(([0], cut))].tolist()
-        run_end = end[np.concatenate((cut - 1, [order.size - 1]))].tolist()
-        view = memoryview(joined)
-        return (b''.join([view[a:b] for a, b in zip(run_begin, run_end, strict=True)]),
-                sizes[order], None)
+        out_sizes = sizes[order]
+        total = int(out_sizes.sum())
+        where = np.empty_like(out_sizes)               # each record's start in the output
+        where[order] = np.cumsum(out_sizes) - out_sizes
+        buffer = self._buffer(total)
+        at = 0
+        for source in sources:
+            dst = where[at:at + source.t.size]
+            at += source.t.size
+            if source.kind == 0:
+                records = self._wrench_records(source)
+                size = records.itemsize
+                _void(buffer, size, total - size + 1)[dst] = records.view((np.void, size))
+                continue
+            head, payload, lengths = source.records
+            _void(buffer, MESSAGE_HEAD_SIZE, total - MESSAGE_HEAD_SIZE + 1)[dst] = \
+                head.view((np.void, MESSAGE_HEAD_SIZE))
+            starts = np.cumsum(lengths) - lengths
+            body = dst + MESSAGE_HEAD_SIZE
+            for length in np.unique(lengths).tolist():  # payloads: one copy a length
+                if not length:
+                    continue
+                sel = np.flatnonzero(lengths == length)
+                _void(buffer, length, total - length + 1)[body[sel]] = \
+                    _void(payload, length, payload.size - length + 1)[starts[sel]]
+        return buffer[:total], out_sizes, buffer
 
     def _merge_wrenches(self, sources: list[_Source]
                         ) -> tuple[Any, npt.NDArray[np.int64], npt.NDArray[np.uint8]]:
@@ -371,11 +386,9 @@ class WindowWriter:
             if buffer.size >= nbytes:
                 return buffer
 
-    def _records_of(self, source: _Source) -> tuple[Any, npt.NDArray[np.int64]]:
-        """A source's records (bytes-like) and their sizes."""
+    def _sizes_of(self, source: _Source) -> npt.NDArray[np.int64]:
+        """A source's record sizes."""
         if source.kind == 0:
-            records = self._wrench_records(source)
-            return records.view(np.uint8).data, np.full(source.t.size, records.itemsize,
-                                                         dtype=np.int64)
+            return np.full(source.t.size, source.wheel.dtype.itemsize, dtype=np.int64)
         assert source.sizes is not None
-        return source.records, source.sizes
+        return source.sizes
