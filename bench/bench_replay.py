@@ -1,8 +1,10 @@
 """Replay throughput: wheel samples per second through ``tyre-ros replay``'s streaming path
 (``replay.stream``: bag -> bag, window by window) for recordings of N wheel samples (4
 wheels x N/4 ticks, 4 N Float64 input messages), beside decoding the same bag message by
-message with mcap-ros2-support (the reference ratio). Each run is a fresh process, so its
-peak RSS is its own.
+message with mcap-ros2-support (the reference ratio). Each run is a fresh (spawned)
+process, so its peak RSS is its own and its heap is not the benchmark's (a forked child
+inherited the recording's pages: copy-on-write faults cost it ~0.6 s a 1e6 run); the time is
+from opening the bag to the closed output bag (imports excluded).
 
 Runs: exact (the node's scalar path) without patches (``--patches none``: bag -> bag of
 wrenches), exact with every patch, ``--fast`` (numpy path) with every patch; ``--dynamics``
@@ -82,12 +84,24 @@ def _run(rec: str, out: str, exact: bool, dynamics: str, patches: int | None,
             counts = write_bag(replay, out, patches=patches)
             t2 = time.perf_counter()
             samples, written = replay.samples, sum(counts.values())
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # MiB (Linux: KiB)
+    rss = peak_rss_mib()
     queue.put((samples, t1 - t0, t2 - t0, rss, written))
 
 
+def peak_rss_mib() -> float:
+    """This process's peak RSS [MiB]: VmHWM (its own memory image; ``ru_maxrss`` keeps the
+    pre-exec image's peak, here the spawning benchmark's), else ru_maxrss."""
+    try:
+        for line in Path('/proc/self/status').read_text().splitlines():
+            if line.startswith('VmHWM:'):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # Linux: KiB
+
+
 def run_in_child(*args: Any) -> tuple[int, float, float, float, int]:
-    context = multiprocessing.get_context('fork')
+    context = multiprocessing.get_context('spawn')
     queue = context.Queue()
     proc = context.Process(target=_run, args=(*args, queue))
     proc.start()

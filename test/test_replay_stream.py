@@ -195,3 +195,17 @@ def test_stream_reproduces_a_node_recording_bit_for_bit(tmp_path) -> None:
         replay = run_replay(bag, resolve(bag))
     write_bag(replay, tmp_path / 'whole')
     assert _by_topic(tmp_path / 'stream') == _by_topic(tmp_path / 'whole')
+
+
+def test_stream_warns_as_the_whole_bag_replay(tmp_path) -> None:
+    """A mapped series outside its plausible range: the same warnings, counted over every
+    window (running ranges) as over the whole run."""
+    from tyre_ros.replay.inputs import plausibility_warnings
+    _messy_bag(tmp_path / 'rec', 8, False)
+    maps = ['fl.slip=/veh/fl/slip*10', 'rr.fz=/veh/rr/fz*-1']
+    report, replay, counts = _both(tmp_path / 'rec', tmp_path, maps=maps)
+    _check(report, replay, counts, tmp_path)
+    expected = plausibility_warnings(replay.layout, {
+        (w, n): v for w, data in replay.wheels.items() for n, v in data.inputs.items()})
+    assert len(expected) == 2, expected
+    assert report.warnings == expected

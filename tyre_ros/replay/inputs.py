@@ -156,12 +156,18 @@ def plausibility_warnings(layout: Layout,
         found = implausible(source.name, values)
         if found is None:
             continue
-        outside, finite, lo, hi = found
-        low, high, unit = PLAUSIBLE_RANGES[source.name]
-        out.append(f'--map {source.describe()}: {outside} of {finite} values outside the '
-                   f'plausible {source.name} range [{low:g}, {high:g}] {unit} (min {lo:g}, '
-                   f'max {hi:g}); is this the right topic, field and scale?')
+        out.append(plausibility_warning(source, *found))
     return out
+
+
+def plausibility_warning(source: Source, outside: int, finite: int, lo: float,
+                         hi: float) -> str:
+    """The warning for a mapped input with ``outside`` of its ``finite`` values outside the
+    plausible range, ``lo`` .. ``hi`` the values' range (the streamed replay's too)."""
+    low, high, unit = PLAUSIBLE_RANGES[source.name]
+    return (f'--map {source.describe()}: {outside} of {finite} values outside the '
+            f'plausible {source.name} range [{low:g}, {high:g}] {unit} (min {lo:g}, '
+            f'max {hi:g}); is this the right topic, field and scale?')
 
 
 def _check_field(bag: Bag, source: Source) -> None:

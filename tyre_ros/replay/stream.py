@@ -236,14 +236,11 @@ def _evaluate(model: Any, cols: Mapping[str, npt.NDArray[np.float64]], exact: bo
 
 
 def _warnings(layout: Layout, mapped: Mapping[tuple[str, str], _Range]) -> list[str]:
-    """``inputs.plausibility_warnings`` from the running ranges (same text)."""
+    """``inputs.plausibility_warnings`` from the running ranges (the same warnings)."""
+    from tyre_ros.replay.inputs import plausibility_warning
     out = []
     for source in layout.sources:
         rng = mapped.get((source.wheel, source.name))
-        if rng is None or not rng.outside:
-            continue
-        low, high, unit = PLAUSIBLE_RANGES[source.name]
-        out.append(f'--map {source.describe()}: {rng.outside} of {rng.finite} values outside '
-                   f'the plausible {source.name} range [{low:g}, {high:g}] {unit} (min '
-                   f'{rng.lo:g}, max {rng.hi:g}); is this the right topic, field and scale?')
+        if rng is not None and rng.outside:
+            out.append(plausibility_warning(source, rng.outside, rng.finite, rng.lo, rng.hi))
     return out
