@@ -114,7 +114,10 @@ def run_many(args: argparse.Namespace, run_one: Callable[[argparse.Namespace], i
     if jobs <= 1:
         results = [_one(run_one, r) for r in runs]
     else:
-        context = multiprocessing.get_context('fork' if sys.platform == 'linux' else 'spawn')
+        # forkserver: workers forked from a fresh, single-threaded server process (a fork
+        # of this one would copy its threads' state and its heap; Python 3.12 warns)
+        context = multiprocessing.get_context('forkserver' if sys.platform == 'linux'
+                                              else 'spawn')
         with ProcessPoolExecutor(jobs, mp_context=context) as pool:
             results = list(pool.map(_one, [run_one] * len(runs), runs))
     wall = time.perf_counter() - t0
