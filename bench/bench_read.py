@@ -19,22 +19,14 @@ import tempfile
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import vm_hwm_mib  # noqa: E402
+
 MODES = ('windows', 'windows-sync', 'collect')
 
 
 def _rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # Linux: KiB
-
-
-def _vm_hwm_mib() -> float:
-    """The peak RSS of this process's memory (Linux /proc; a cross-check), or -1."""
-    try:
-        for line in Path('/proc/self/status').read_text().splitlines():
-            if line.startswith('VmHWM:'):
-                return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return -1.0
 
 
 def child(mode: str, rec: str, repeat: int, min_events: int) -> None:
@@ -63,7 +55,7 @@ def child(mode: str, rec: str, repeat: int, min_events: int) -> None:
             cpus.append(time.process_time() - c0)
     print(json.dumps({'wall': min(walls), 'cpu': min(cpus), 'events': events,
                       'windows': windows, 'rss': _rss_mib(), 'idle': idle,
-                      'hwm': _vm_hwm_mib()}))
+                      'hwm': vm_hwm_mib()}))
 
 
 def run_child(mode: str, rec: Path, repeat: int, min_events: int) -> dict[str, float]:

@@ -19,52 +19,27 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing
-import resource
+import os
+import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+sys.path.insert(0, os.path.dirname(__file__))
+from common import float64_recording, peak_rss_mib  # noqa: E402
 
-from tyre_ros.bag import BagWriter, open_bag
-from tyre_ros.replay.engine import run_replay
-from tyre_ros.replay.fast_output import write_bag
-from tyre_ros.replay.inputs import resolve
-from tyre_ros.replay.stream import stream_replay
+from tyre_ros.bag import open_bag  # noqa: E402
+from tyre_ros.replay.engine import run_replay  # noqa: E402
+from tyre_ros.replay.fast_output import write_bag  # noqa: E402
+from tyre_ros.replay.inputs import resolve  # noqa: E402
+from tyre_ros.replay.stream import stream_replay  # noqa: E402
 
-WHEELS = ('fl', 'fr', 'rl', 'rr')
-INPUTS = ('speed', 'slip', 'alpha', 'fz')
 
 
 def make_recording(path: Path, samples: int) -> float:
-    """4 wheels x 4 Float64 inputs a tick at 500 Hz, written in bulk (``write_many``)."""
-    ticks = samples // len(WHEELS)
-    rng = np.random.default_rng(0)
-    values = {'speed': rng.uniform(5, 30, ticks), 'slip': rng.uniform(-0.3, 0.2, ticks),
-              'alpha': rng.uniform(-0.1, 0.1, ticks), 'fz': rng.uniform(2000, 6000, ticks)}
-    t0 = time.perf_counter()
-    topics = [f'/veh/{w}/{n}' for w in WHEELS for n in INPUTS]
-    per_tick = len(topics)
-    with BagWriter(path) as writer:
-        for topic in topics:
-            writer.add_topic(topic, 'std_msgs/msg/Float64')
-        block = 65536
-        for lo in range(0, ticks, block):
-            hi = min(ticks, lo + block)
-            n = hi - lo
-            cdr = np.zeros((n, per_tick, 12), dtype=np.uint8)
-            cdr[:, :, 1] = 1                                   # CDR little endian
-            for k, (_, name) in enumerate((w, m) for w in WHEELS for m in INPUTS):
-                cdr[:, k, 4:] = np.ascontiguousarray(values[name][lo:hi]).view(np.uint8) \
-                    .reshape(n, 8)
-            raw = cdr.tobytes()
-            datas = [raw[i:i + 12] for i in range(0, len(raw), 12)]
-            t = (1_700_000_000_000_000_000 + np.arange(lo, hi, dtype=np.int64)[:, None]
-                 * 2_000_000 + np.arange(per_tick)[None, :]).reshape(-1)
-            which = np.tile(np.arange(per_tick), n)
-            writer.write_many(topics, which, datas, t)
-    return time.perf_counter() - t0
+    """4 wheels x 4 Float64 inputs a tick at 500 Hz (every wheel the same values)."""
+    return float64_recording(path, samples)
 
 
 def _run(rec: str, out: str, exact: bool, dynamics: str, patches: int | None,
@@ -86,18 +61,6 @@ def _run(rec: str, out: str, exact: bool, dynamics: str, patches: int | None,
             samples, written = replay.samples, sum(counts.values())
     rss = peak_rss_mib()
     queue.put((samples, t1 - t0, t2 - t0, rss, written))
-
-
-def peak_rss_mib() -> float:
-    """This process's peak RSS [MiB]: VmHWM (its own memory image; ``ru_maxrss`` keeps the
-    pre-exec image's peak, here the spawning benchmark's), else ru_maxrss."""
-    try:
-        for line in Path('/proc/self/status').read_text().splitlines():
-            if line.startswith('VmHWM:'):
-                return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # Linux: KiB
 
 
 def run_in_child(*args: Any) -> tuple[int, float, float, float, int]:

@@ -19,6 +19,8 @@ every patch (both writers).
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -26,40 +28,19 @@ from typing import Any
 
 import numpy as np
 
-from tyre_ros.bag import BagWriter, open_bag
-from tyre_ros.replay import fast_output
-from tyre_ros.replay.engine import run_replay
-from tyre_ros.replay.inputs import resolve
-from tyre_ros.replay.stream_output import CHUNK_SIZE, ZSTD_LEVEL, WindowWriter
+sys.path.insert(0, os.path.dirname(__file__))
+from common import float64_recording  # noqa: E402
 
-WHEELS = ('fl', 'fr', 'rl', 'rr')
-INPUTS = ('speed', 'slip', 'alpha', 'fz')
+from tyre_ros.bag import open_bag  # noqa: E402
+from tyre_ros.replay import fast_output  # noqa: E402
+from tyre_ros.replay.engine import run_replay  # noqa: E402
+from tyre_ros.replay.inputs import resolve  # noqa: E402
+from tyre_ros.replay.stream_output import CHUNK_SIZE, ZSTD_LEVEL, WindowWriter  # noqa: E402
 
 
 def make_recording(path: Path, samples: int) -> None:
     """``bench_replay.make_recording`` with each wheel's own random inputs."""
-    ticks = samples // len(WHEELS)
-    rng = np.random.default_rng(0)
-    ranges = {'speed': (5, 30), 'slip': (-0.3, 0.2), 'alpha': (-0.1, 0.1), 'fz': (2000, 6000)}
-    topics = [f'/veh/{w}/{n}' for w in WHEELS for n in INPUTS]
-    values = {t: rng.uniform(*ranges[t.rsplit('/', 1)[1]], ticks) for t in topics}
-    with BagWriter(path) as writer:
-        for topic in topics:
-            writer.add_topic(topic, 'std_msgs/msg/Float64')
-        block = 65536
-        for lo in range(0, ticks, block):
-            hi = min(ticks, lo + block)
-            n = hi - lo
-            cdr = np.zeros((n, len(topics), 12), dtype=np.uint8)
-            cdr[:, :, 1] = 1                                   # CDR little endian
-            for k, topic in enumerate(topics):
-                cdr[:, k, 4:] = np.ascontiguousarray(values[topic][lo:hi]).view(np.uint8) \
-                    .reshape(n, 8)
-            raw = cdr.tobytes()
-            datas = [raw[i:i + 12] for i in range(0, len(raw), 12)]
-            t = (1_700_000_000_000_000_000 + np.arange(lo, hi, dtype=np.int64)[:, None]
-                 * 2_000_000 + np.arange(len(topics))[None, :]).reshape(-1)
-            writer.write_many(topics, np.tile(np.arange(len(topics)), n), datas, t)
+    float64_recording(path, samples, own_inputs=True)
 
 
 class _Rows:

@@ -23,6 +23,7 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
+from test_recorder_faults import FailingSink
 
 from tyre_ros.bag import BagError, BagWriter, open_bag
 from tyre_ros.bag.mcap_write import McapError, McapWriter, message_heads
@@ -464,49 +465,6 @@ def test_write_records_waits_for_room_and_never_drops(tmp_path: Path) -> None:
             n += len(logs)
         assert writer.dropped == 0
     assert [g[1] for g in _file_messages(bag)] == list(range(T0, T0 + n))
-
-
-class FailingSink:
-    """An unbuffered file that fails with ``err`` once ``budget`` bytes are written (what
-    still fits first, as a full disk does); ``recover``: later writes succeed."""
-
-    def __init__(self, path: Path, budget: int, err: int, recover: bool) -> None:
-        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-        self.budget, self.err, self.recover = budget, err, recover
-        self.failures = 0
-        self.size = 0
-
-    def write(self, data: bytes | bytearray | memoryview) -> int:
-        data = bytes(data)
-        if not (self.failures and self.recover):
-            room = self.budget - self.size
-            if self.failures or len(data) > room:
-                if not self.failures:
-                    self._put(data[:max(room, 0)])
-                self.failures += 1
-                raise OSError(self.err, os.strerror(self.err))
-        return self._put(data)
-
-    def _put(self, data: bytes) -> int:
-        view = memoryview(data)
-        while view:
-            view = view[os.write(self._fd, view):]
-        self.size = os.lseek(self._fd, 0, os.SEEK_CUR)
-        return len(data)
-
-    def flush(self) -> None:
-        return None
-
-    def fsync(self) -> None:
-        os.fsync(self._fd)
-
-    def truncate(self, size: int) -> None:
-        os.ftruncate(self._fd, size)
-        os.lseek(self._fd, size, os.SEEK_SET)
-        self.size = size
-
-    def close(self) -> None:
-        os.close(self._fd)
 
 
 def _feed_records(writer: BagWriter, total: int, block: int) -> int:

@@ -375,25 +375,32 @@ class McapWriter:
             parts[0::2] = [raw[i * size:(i + 1) * size] for i in range(pos, end)]
             parts[1::2] = datas[pos:end]
             self._chunk += b''.join(parts)
-            seg = cids[pos:end]
-            order, first = np.unique(seg, return_index=True)
-            for cid in order[np.argsort(first)].tolist():
-                sel = seg == cid
-                entries = np.empty((int(sel.sum()), 2), dtype='<u8')
-                entries[:, 0] = logs[pos:end][sel]
-                entries[:, 1] = at[sel]
-                index = self._message_indexes.setdefault(cid, bytearray())
-                index += entries.tobytes()
-            lo, hi = int(logs[pos:end].min()), int(logs[pos:end].max())
-            if self._chunk_messages:
-                self._chunk_start = min(self._chunk_start, lo)
-                self._chunk_end = max(self._chunk_end, hi)
-            else:
-                self._chunk_start, self._chunk_end = lo, hi
-            self._chunk_messages += end - pos
+            self._index_records(cids[pos:end], logs[pos:end], at)
             pos = end
             if close:
                 self._close_chunk()
+
+    def _index_records(self, cids: npt.NDArray[np.int64], logs: npt.NDArray[np.int64],
+                       at: npt.NDArray[np.int64]) -> None:
+        """Message index entries (log time, offset ``at`` in the chunk's records) of records
+        just added to the open chunk, channels in the order they first come (as
+        ``add_message`` registers them), and the chunk's time range and count."""
+        import numpy as np
+        order, first = np.unique(cids, return_index=True)
+        for cid in order[np.argsort(first)].tolist():
+            sel = cids == cid
+            entries = np.empty((int(np.count_nonzero(sel)), 2), dtype='<u8')
+            entries[:, 0] = logs[sel]
+            entries[:, 1] = at[sel]
+            index = self._message_indexes.setdefault(cid, bytearray())
+            index += entries.tobytes()
+        lo, hi = int(logs.min()), int(logs.max())
+        if self._chunk_messages:
+            self._chunk_start = min(self._chunk_start, lo)
+            self._chunk_end = max(self._chunk_end, hi)
+        else:
+            self._chunk_start, self._chunk_end = lo, hi
+        self._chunk_messages += int(cids.size)
 
     def add_records(self, records: Any, sizes: npt.ArrayLike,
                     channel_ids: npt.ArrayLike | None = None,
@@ -436,24 +443,7 @@ class McapWriter:
                 self._direct = buf[lo:hi].data   # a whole chunk: compressed in place
             else:
                 self._chunk += buf[lo:hi].data
-            seg = cids[pos:end]
-            seg_logs = logs[pos:end]
-            at = base + total[pos:end] - lo
-            masks = {cid: seg == cid for cid in np.flatnonzero(np.bincount(seg)).tolist()}
-            for cid in sorted(masks, key=lambda c: int(masks[c].argmax())):  # as they come
-                sel = masks[cid]
-                entries = np.empty((int(np.count_nonzero(sel)), 2), dtype='<u8')
-                entries[:, 0] = seg_logs[sel]
-                entries[:, 1] = at[sel]
-                index = self._message_indexes.setdefault(cid, bytearray())
-                index += entries.tobytes()
-            first_t, last_t = int(seg_logs.min()), int(seg_logs.max())
-            if self._chunk_messages:
-                self._chunk_start = min(self._chunk_start, first_t)
-                self._chunk_end = max(self._chunk_end, last_t)
-            else:
-                self._chunk_start, self._chunk_end = first_t, last_t
-            self._chunk_messages += end - pos
+            self._index_records(cids[pos:end], logs[pos:end], base + total[pos:end] - lo)
             pos = end
             if close:
                 self._close_chunk()
