@@ -11,10 +11,7 @@ from __future__ import annotations
 import errno
 import os
 import shutil
-import subprocess
 import time
-import uuid
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -208,24 +205,6 @@ def test_mcap_writer_drops_or_keeps_the_open_chunk_on_request() -> None:
     assert w.position - before == w.summary_size()
     reader = make_reader(io.BytesIO(buf.getvalue()))
     assert [m.log_time for _, _, m in reader.iter_messages()] == list(range(10))
-
-
-@pytest.fixture
-def small_tmpfs(tmp_path: Path) -> Iterator[Path]:
-    """A 600 KiB tmpfs (needs root and mount); skipped where it cannot be mounted."""
-    mnt = tmp_path / f'tmpfs_{uuid.uuid4().hex[:8]}'
-    mnt.mkdir()
-    try:
-        done = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=600k', 'tmpfs', str(mnt)],
-                              capture_output=True, timeout=10)
-    except (OSError, subprocess.SubprocessError) as exc:
-        pytest.skip(f'cannot mount a tmpfs: {exc}')
-    if done.returncode != 0:
-        pytest.skip(f'cannot mount a tmpfs: {done.stderr.decode(errors="replace").strip()}')
-    try:
-        yield mnt
-    finally:
-        subprocess.run(['umount', '-l', str(mnt)], capture_output=True, timeout=10)
 
 
 def test_a_real_full_disk_leaves_a_valid_mcap(small_tmpfs: Path) -> None:

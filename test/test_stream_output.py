@@ -11,9 +11,6 @@ import errno
 import io
 import os
 import struct
-import subprocess
-import uuid
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -498,24 +495,6 @@ def test_write_records_on_a_failing_disk(tmp_path: Path, err: int, recover: bool
     if recover:
         assert got == ours and len(ours) == writer.written
     assert not list(bag.glob('.*.reserve'))
-
-
-@pytest.fixture
-def small_tmpfs(tmp_path: Path) -> Iterator[Path]:
-    """A 600 KiB tmpfs (needs root and mount); skipped where it cannot be mounted."""
-    mnt = tmp_path / f'tmpfs_{uuid.uuid4().hex[:8]}'
-    mnt.mkdir()
-    try:
-        done = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=600k', 'tmpfs', str(mnt)],
-                              capture_output=True, timeout=10)
-    except (OSError, subprocess.SubprocessError) as exc:
-        pytest.skip(f'cannot mount a tmpfs: {exc}')
-    if done.returncode != 0:
-        pytest.skip(f'cannot mount a tmpfs: {done.stderr.decode(errors="replace").strip()}')
-    try:
-        yield mnt
-    finally:
-        subprocess.run(['umount', '-l', str(mnt)], capture_output=True, timeout=10)
 
 
 def test_window_writer_on_a_real_full_disk(tmp_path: Path, small_tmpfs: Path) -> None:
