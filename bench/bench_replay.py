@@ -10,7 +10,11 @@ Runs: exact (the node's scalar path) without patches (``--patches none``: bag ->
 wrenches), exact with every patch, ``--fast`` (numpy path) with every patch; ``--dynamics``
 adds ``dynamics: relaxation`` (sequential in time, the state carried across windows),
 without and with patches; ``--whole`` the whole-bag path (``engine.run_replay`` +
-``fast_output.write_bag``: live changes, timer, ``--csv``) for comparison.
+``fast_output.write_bag``: live changes, timer, ``--csv``) for comparison; ``--whole
+--dynamics`` also the whole-bag path with ``dynamics: relaxation`` (``publish_on: timer``
+and ``all_inputs``; ``engine.run_replay`` alone), its runs of calls as series against the
+call-by-call path (``_evaluate_dynamics(series=False)``), interleaved in one process, best
+of ``--repeat``.
 
     python bench/bench_replay.py [--samples 1000000 [10000000 ...]] [--dynamics] [--whole]
 """
@@ -18,6 +22,7 @@ without and with patches; ``--whole`` the whole-bag path (``engine.run_replay`` 
 from __future__ import annotations
 
 import argparse
+import functools
 import multiprocessing
 import os
 import sys
@@ -73,6 +78,53 @@ def run_in_child(*args: Any) -> tuple[int, float, float, float, int]:
     return result  # type: ignore[no-any-return]
 
 
+def _run_whole_dynamics(rec: str, repeat: int, queue: Any) -> None:
+    """``engine.run_replay`` with ``dynamics: relaxation`` (timer, all_inputs), series runs
+    and call by call, interleaved: per case and path (samples, best s, best s in
+    ``_evaluate_dynamics``)."""
+    from tyre_ros.replay import engine
+    original = engine._evaluate_dynamics
+    spent = [0.0]
+
+    def timed(*args: Any, **kwargs: Any) -> None:
+        t0 = time.perf_counter()
+        original(*args, **kwargs)
+        spent[0] += time.perf_counter() - t0
+
+    cases = {'timer': {'dynamics': 'relaxation', 'publish_on': 'timer'},
+             'all_inputs': {'dynamics': 'relaxation'}}
+    best: dict[tuple[str, bool], tuple[int, float, float]] = {}
+    for _ in range(repeat):
+        for case, overrides in cases.items():
+            for series in (False, True):
+                engine._evaluate_dynamics = functools.partial(timed, series=series)
+                spent[0] = 0.0
+                t0 = time.perf_counter()
+                with open_bag(rec) as bag:
+                    replay = run_replay(bag, resolve(bag), overrides=overrides)
+                took = time.perf_counter() - t0
+                old = best.get((case, series))
+                if old is None or took < old[1]:
+                    best[(case, series)] = (replay.samples, took, spent[0])
+    engine._evaluate_dynamics = original
+    queue.put(best)
+
+
+def whole_dynamics(rec: str, repeat: int) -> None:
+    context = multiprocessing.get_context('spawn')
+    queue = context.Queue()
+    proc = context.Process(target=_run_whole_dynamics, args=(rec, repeat, queue))
+    proc.start()
+    best = queue.get()
+    proc.join()
+    for case in ('timer', 'all_inputs'):
+        for series, label in ((False, 'call by call'), (True, 'series runs')):
+            n, took, dyn = best[(case, series)]
+            print(f'  whole-bag path, relaxation, {case:10s} {label:12s}: {n / took:10,.0f} '
+                  f'samples/s run_replay ({took:.2f} s, {n:,} samples), dynamics '
+                  f'{n / dyn:10,.0f} samples/s ({dyn:.2f} s); best of {repeat}')
+
+
 def decode_rate(rec: Path, limit: int) -> float:
     from mcap_ros2.reader import read_ros2_messages
     mcap = next(rec.glob('*.mcap'))
@@ -96,8 +148,10 @@ def main() -> None:
     parser.add_argument('--whole', action='store_true',
                         help='also the whole-bag path (engine.run_replay + write_bag)')
     parser.add_argument('--only', choices=('wrenches', 'patches', 'fast', 'dynamics',
-                                           'dynamics-patches', 'whole'),
+                                           'dynamics-patches', 'whole', 'whole-dynamics'),
                         help='only this run (the longer recordings)')
+    parser.add_argument('--repeat', type=int, default=3,
+                        help='whole-dynamics: rounds (best of)')
     args = parser.parse_args()
     for samples in args.samples:
         with tempfile.TemporaryDirectory() as tmp:
@@ -128,6 +182,10 @@ def main() -> None:
                     print(f'  {label:33s}: {n / t_eval:10,.0f} samples/s read+aligned+'
                           f'evaluated ({t_eval:.1f} s); bag->bag {n / t_all:10,.0f} '
                           f'samples/s ({t_all:.1f} s); peak RSS {rss:,.0f} MiB')
+            if (args.whole and args.dynamics and not args.only) or args.only == 'whole-dynamics':
+                whole_dynamics(str(rec), args.repeat)
+            if args.only == 'whole-dynamics':
+                continue
             rate = decode_rate(rec, args.decode_sample)
             print(f'  mcap-ros2-support decode      : {rate:10,.0f} messages/s = '
                   f'{rate / 4:10,.0f} wheel samples/s (4 messages each; first '

@@ -82,6 +82,10 @@ class WheelDynamics:
         self._timeout_ns = 0
         self.input_timeout = input_timeout
         self.resets = 0  #: ``reset`` calls
+        #: samples ``evaluate_series`` evaluated again one by one because the Magic Formula's
+        #: scalar back end raised for a run of them (a call of several wheels with such a
+        #: sample takes numpy's path: the replay then evaluates its calls one by one)
+        self.series_fallbacks = 0
 
     @property
     def mode(self) -> str:
@@ -258,7 +262,9 @@ class WheelDynamics:
             result, carry = _series_brush(transient, entry, carry, self._timeout_ns, t_l,
                                           *cols[:4])
         else:
-            result, carry = _series_mf(transient, entry, carry, self._timeout_ns, t_l, *cols)
+            result, carry, raised = _series_mf(transient, entry, carry, self._timeout_ns, t_l,
+                                               *cols)
+            self.series_fallbacks += raised
         (w.started, w.last_t_ns, w.slip, w.tan_alpha, w.sigma_x, w.sigma_y,
          w.alpha_transient, w.last_step, w.steady_starts, w.time_backwards, w.gaps) = carry
         return result
@@ -353,13 +359,14 @@ def _series_brush(transient: Any, entry: Any, carry: _Carry, timeout: int, t_l: 
 
 def _series_mf(transient: Any, entry: Any, carry: _Carry, timeout: int, t_l: list[int],
                v_l: list[float], s_l: list[float], a_l: list[float], f_l: list[float],
-               c_l: list[float]) -> tuple[Any, _Carry]:
+               c_l: list[float]) -> tuple[Any, _Carry, int]:
     """``evaluate_series`` for the Magic Formula: ``step_transient``'s per-wheel step
     (``entry.pre``) sample after sample, the steady values of a run of samples in one call
     of the scalar back end (``entry.mf_rows``: row by row the values of single calls),
     assuming each sample's status is that of the sample before (it decides whether the
     wheel takes the new state); from the first sample where it was not, the run is
-    evaluated again."""
+    evaluated again. Also returns the number of samples re-evaluated one by one because the
+    back end raised for their run."""
     pre, rows, single = entry.pre, entry.mf_rows, entry.mf_eval
     join, errors = transient.mf_join, transient.MF_FALLBACK_ERRORS
     state_value = transient._state_value
@@ -373,6 +380,7 @@ def _series_mf(transient: Any, entry: Any, carry: _Carry, timeout: int, t_l: lis
     parts: list[tuple[Any, int]] = []
     expect_ok = True   # the status assumed for the next samples: 0 (the wheel takes the state)
     size = _FIRST_RUN
+    raised = 0
     j = 0
     while j < n or not parts:
         k = min(n, j + size)
@@ -415,6 +423,7 @@ def _series_mf(transient: Any, entry: Any, carry: _Carry, timeout: int, t_l: lis
         try:
             res = rows(lists)
         except errors:  # single calls fall back to numpy one by one: so here
+            raised += count
             res = join([(single([[col[q]] for col in lists]), 1) for q in range(count)])
         status = res.status.tolist()
         used = count
@@ -456,7 +465,7 @@ def _series_mf(transient: Any, entry: Any, carry: _Carry, timeout: int, t_l: lis
         codes[i] = code
     result = transient.TransientResult(join(parts), table[0], table[2], table[3], table[4],
                                        codes)
-    return result, (started, last, y, ta, sxw, syw, apw, int(step), starts, back, gaps)
+    return result, (started, last, y, ta, sxw, syw, apw, int(step), starts, back, gaps), raised
 
 
 _TRANSIENT: list[Any] = []

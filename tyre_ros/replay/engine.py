@@ -11,11 +11,16 @@ same float64 values; ``exact=False`` uses the numpy path (~1e-12 relative differ
 Segments with ``dynamics: relaxation`` are evaluated call by call, in the order the node
 made its computations, through the node's own ``WheelDynamics`` (the same batches, the same
 receive times as ``dt``, the ``~/reset_dynamics`` calls the node recorded on
-``<node>/dynamics_reset`` applied where they happened), so they too are bit for bit.
+``<node>/dynamics_reset`` applied where they happened), so they too are bit for bit. A run
+of calls with no reset and no segment switch between them, of at most 8 samples of distinct
+wheels each, is evaluated wheel by wheel with ``WheelDynamics.evaluate_series`` (the same
+values, statuses and state as those calls; see ``_evaluate_dynamics`` for the runs kept call
+by call).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -25,8 +30,10 @@ import numpy.typing as npt
 
 from tyre_ros.bag import Bag
 from tyre_ros.bag.errors import BagError
+from tyre_ros.core.brush import SMALL_BATCH
 from tyre_ros.core.conventions import Status, wrench_fz
 from tyre_ros.core.dynamics_state import WheelDynamics
+from tyre_ros.core.magic_formula import SCALAR_PATH_MAX
 from tyre_ros.core.models import ModelResult, TyreModel
 from tyre_ros.core.sync import InputSync, Sample
 from tyre_ros.replay.inputs import Layout, collect
@@ -35,6 +42,11 @@ PARAMETER_EVENTS = '/parameter_events'
 #: the node's ``~/reset_dynamics`` calls, one std_msgs/Header each (suffix of the topic)
 RESET_TOPIC_SUFFIX = '/dynamics_reset'
 INPUT_COLUMNS = ('speed', 'slip', 'alpha', 'fz', 'camber')
+#: the most samples of a call that ``_evaluate_dynamics`` takes as series (the steady models'
+#: scalar path: ``brush.SMALL_BATCH`` = ``magic_formula.SCALAR_PATH_MAX``)
+SERIES_CALL_MAX = min(SMALL_BATCH, SCALAR_PATH_MAX)
+#: samples of one wheel per ``evaluate_series`` call (bounds its temporary tables)
+SERIES_CHUNK = 1 << 16
 
 
 def wrench_values(result: ModelResult, fz: npt.NDArray[np.float64],
@@ -368,11 +380,22 @@ def _evaluate_columns(aligned: Mapping[str, tuple[npt.NDArray[np.int64],
 
 def _evaluate_dynamics(wheels: Sequence[str], samples: list[tuple[Any, int]],
                        calls: list[int], reset_marks: list[int], segments: list[Segment],
-                       out: dict[str, WheelReplay], notes: list[str] | None = None) -> None:
+                       out: dict[str, WheelReplay], notes: list[str] | None = None, *,
+                       series: bool = True) -> None:
     """The relaxation segments, call by call through ``WheelDynamics`` as the node made
     them: same batches, same order, segment switches and resets between the same calls.
     Each wheel's rows go straight into preallocated arrays per segment (compact for
-    millions of samples)."""
+    millions of samples).
+
+    A run of consecutive calls in one relaxed segment, with no reset and no segment switch
+    between them, each of at most ``SERIES_CALL_MAX`` samples of distinct wheels (the
+    steady models' scalar path: wheels are independent), is evaluated wheel by wheel with
+    ``WheelDynamics.evaluate_series`` (``series``; its contract: the values, statuses and
+    state of the single-sample calls bit for bit), from the inputs ``out`` holds. Where that
+    cannot be shown to be the node's computation, the run goes call by call: if a series
+    raises (a call would have raised: the node publishes nothing for it and keeps the
+    samples before it), or if the Magic Formula's scalar back end raised in a run with calls
+    of several wheels (``evaluate_mf`` then takes numpy's path for the whole call)."""
     dynamics = WheelDynamics(wheels, 'steady', float(segments[0].values['input_timeout']))
     relaxed = {g.index for g in segments if g.values.get('dynamics') == 'relaxation'}
     counts: dict[tuple[str, int], int] = {}
@@ -386,10 +409,123 @@ def _evaluate_dynamics(wheels: Sequence[str], samples: list[tuple[Any, int]],
     failed = 0
     current = -1
     r_i = 0
+    n_calls = len(calls)
     bounds = [*calls, len(samples)]
-    for k, start in enumerate(calls):
-        batch = samples[start:bounds[k + 1]]
+
+    def slot(key: tuple[str, int], cols: Mapping[str, npt.NDArray[Any]],
+             patch_keys: tuple[str, ...]) -> tuple[dict[str, npt.NDArray[Any]],
+                                                   npt.NDArray[np.intp]]:
+        """The arrays of one wheel and segment (made from the first result's columns)."""
+        entry = store.get(key)
+        if entry is None:
+            n = counts[key]
+            entry = ({name: np.empty(n, dtype=np.asarray(col).dtype)
+                      for name, col in cols.items()}, np.empty(n, dtype=np.intp), patch_keys)
+            store[key] = entry
+            filled[key] = 0
+        return entry[0], entry[1]
+
+    def one_call(k: int) -> None:
+        """Call ``k`` as the node made it (after its resets and segment switches)."""
+        nonlocal failed
+        batch = samples[calls[k]:bounds[k + 1]]
         seg = batch[0][1]
+        mine: list[Sample] = [s for s, _ in batch]
+        if seg not in relaxed:
+            for s in mine:
+                position[s.wheel] += 1
+            return
+        try:
+            result = dynamics.evaluate(segments[seg].model, mine)
+        except Exception:  # as the node: nothing published for this call, state unchanged
+            failed += 1
+            for s in mine:
+                position[s.wheel] += 1
+            return
+        cols = {**result.columns(), **result.patch_columns(),
+                'mx': np.asarray(result.mx), 'my': np.asarray(result.my),
+                'status': np.asarray(result.status)}
+        patch_keys = tuple(result.patch_columns())
+        for i, s in enumerate(mine):
+            key = (s.wheel, seg)
+            arrays, idx = slot(key, cols, patch_keys)
+            j = filled[key]
+            for name, col in cols.items():
+                arrays[name][j] = col[i]
+            idx[j] = position[s.wheel]
+            filled[key] = j + 1
+            position[s.wheel] += 1
+
+    def run_end(k: int, seg: int) -> tuple[int, dict[str, int], bool]:
+        """(end, samples per wheel, any call of several samples) of the longest run of
+        series calls from call ``k`` (``end`` = k: call ``k`` is not one)."""
+        per_wheel: dict[str, int] = {}
+        multi = False
+        m = k
+        n_marks = len(reset_marks)
+        while m < n_calls:
+            start, stop = calls[m], bounds[m + 1]
+            if samples[start][1] != seg or (m > k and r_i < n_marks
+                                            and reset_marks[r_i] <= start):
+                break   # a segment switch or a reset before call m
+            if stop - start == 1:
+                w = samples[start][0].wheel
+                per_wheel[w] = per_wheel.get(w, 0) + 1
+            else:
+                names = [s.wheel for s, _ in samples[start:stop]]
+                if len(names) > SERIES_CALL_MAX or len(set(names)) != len(names):
+                    break   # numpy's path, or a wheel twice: not independent wheels
+                for w in names:
+                    per_wheel[w] = per_wheel.get(w, 0) + 1
+                multi = True
+            m += 1
+        return m, per_wheel, multi
+
+    def run_series(seg: int, per_wheel: Mapping[str, int], multi: bool) -> bool:
+        """Each wheel's samples of a run through ``evaluate_series``, into the arrays after
+        their filled rows; False (the dynamics and the arrays as before) where the run must
+        go call by call."""
+        model = segments[seg].model
+        saved = {w: dataclasses.replace(dynamics.wheels[w]) for w in per_wheel}
+        fallbacks = dynamics.series_fallbacks
+        made: list[tuple[str, int]] = []
+        try:
+            for w, n in per_wheel.items():
+                key = (w, seg)
+                replay = out[w]
+                inputs = replay.inputs
+                lo = position[w]
+                j = filled.get(key, 0) - lo   # row of sample position p: j + p
+                for a in range(lo, lo + n, SERIES_CHUNK):
+                    b = min(lo + n, a + SERIES_CHUNK)
+                    cols, patch_keys = dynamics.evaluate_series(
+                        model, w, replay.t_ns[a:b], inputs['speed'][a:b],
+                        inputs['slip'][a:b], inputs['alpha'][a:b], inputs['fz'][a:b],
+                        inputs['camber'][a:b])
+                    if key not in store:
+                        made.append(key)
+                    arrays, idx = slot(key, cols, patch_keys)
+                    for name, col in cols.items():
+                        arrays[name][j + a:j + b] = col
+                    idx[j + a:j + b] = np.arange(a, b, dtype=np.intp)
+            ok = not (multi and dynamics.series_fallbacks != fallbacks)
+        except Exception:  # a call would raise: the node's way, call by call
+            ok = False
+        if not ok:
+            dynamics.wheels.update(saved)
+            dynamics.series_fallbacks = fallbacks
+            for key in made:
+                del store[key], filled[key]
+            return False
+        for w, n in per_wheel.items():
+            position[w] += n
+            filled[(w, seg)] += n
+        return True
+
+    k = 0
+    while k < n_calls:
+        start = calls[k]
+        seg = samples[start][1]
         while r_i < len(reset_marks) and reset_marks[r_i] <= start:
             dynamics.reset()
             r_i += 1
@@ -397,38 +533,17 @@ def _evaluate_dynamics(wheels: Sequence[str], samples: list[tuple[Any, int]],
             dynamics.set_mode(str(segments[g].values.get('dynamics', 'steady')))
             dynamics.input_timeout = float(segments[g].values['input_timeout'])
         current = max(current, seg)
-        mine: list[Sample] = [s for s, _ in batch]
-        if seg not in relaxed:
-            for s in mine:
-                position[s.wheel] += 1
+        if series and seg in relaxed:
+            end, per_wheel, multi = run_end(k, seg)
+            if end - k >= 2 and run_series(seg, per_wheel, multi):
+                k = end
+                continue
+            for q in range(k, max(end, k + 1)):   # no reset or switch in between
+                one_call(q)
+            k = max(end, k + 1)
             continue
-        try:
-            result = dynamics.evaluate(segments[seg].model, mine)
-        except Exception:  # as the node: nothing published for this call, state unchanged
-            failed += 1
-            for s in mine:
-                position[s.wheel] += 1
-            continue
-        cols = {**result.columns(), **result.patch_columns(),
-                'mx': np.asarray(result.mx), 'my': np.asarray(result.my),
-                'status': np.asarray(result.status)}
-        for i, s in enumerate(mine):
-            key = (s.wheel, seg)
-            entry = store.get(key)
-            if entry is None:
-                n = counts[key]
-                entry = ({name: np.empty(n, dtype=np.asarray(col).dtype)
-                          for name, col in cols.items()},
-                         np.empty(n, dtype=np.intp), tuple(result.patch_columns()))
-                store[key] = entry
-                filled[key] = 0
-            arrays, idx, _ = entry
-            j = filled[key]
-            for name, col in cols.items():
-                arrays[name][j] = col[i]
-            idx[j] = position[s.wheel]
-            filled[key] = j + 1
-            position[s.wheel] += 1
+        one_call(k)
+        k += 1
     for (wheel, seg_i), (arrays, idx, patch_keys) in store.items():
         n = filled[(wheel, seg_i)]
         out[wheel].results.append((idx[:n], ColumnResult(
