@@ -52,6 +52,11 @@ Parameters: those the node recorded on /parameter_events (start-up values and ev
 change, applied where they happened), then --model/--params/--set/--tir on top; without
 recorded parameters, the node defaults and the options.
 
+Memory: a run with one parameter set, publish_on all_inputs or any_input and no --csv or
+--compare streams window by window (the report says "streamed"; memory stays flat); live
+changes, timer, recorded resets, vehicle bags, .db3, --csv and --compare hold the whole run
+in memory (~0.3 GiB per million wheel samples).
+
 '''
 
 
