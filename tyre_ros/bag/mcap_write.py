@@ -366,10 +366,7 @@ class McapWriter:
         np.cumsum(size + lengths, out=total[1:])
         pos = 0
         while pos < n:
-            room = max(self._chunk_size - len(self._chunk), 0)   # > size: closes after one
-            end = int(np.searchsorted(total, total[pos] + room, side='right'))
-            close = end <= n
-            end = min(end, n)
+            end, close = self._cut(total, pos, n)
             at = len(self._chunk) + total[pos:end] - total[pos]
             parts: list[bytes] = [b''] * (2 * (end - pos))
             parts[0::2] = [raw[i * size:(i + 1) * size] for i in range(pos, end)]
@@ -379,6 +376,15 @@ class McapWriter:
             pos = end
             if close:
                 self._close_chunk()
+
+    def _cut(self, total: npt.NDArray[np.int64], pos: int, n: int) -> tuple[int, bool]:
+        """Where the records from ``pos`` on (``total``: their cumulative sizes) leave the
+        open chunk: the end of those that still fit (at least one), and whether the chunk is
+        then full (closes)."""
+        import numpy as np
+        room = max(self._chunk_size - len(self._chunk), 0)   # > size: closes after one
+        end = int(np.searchsorted(total, total[pos] + room, side='right'))
+        return min(end, n), end <= n
 
     def _index_records(self, cids: npt.NDArray[np.int64], logs: npt.NDArray[np.int64],
                        at: npt.NDArray[np.int64]) -> None:
@@ -433,10 +439,7 @@ class McapWriter:
         np.cumsum(size, out=total[1:])
         pos = 0
         while pos < n:
-            room = max(self._chunk_size - len(self._chunk), 0)   # > size: closes after one
-            end = int(np.searchsorted(total, total[pos] + room, side='right'))
-            close = end <= n
-            end = min(end, n)
+            end, close = self._cut(total, pos, n)
             lo, hi = int(total[pos]), int(total[end])
             base = len(self._chunk)
             if close and not base:
