@@ -368,6 +368,11 @@ def _evaluate_columns(aligned: Mapping[str, tuple[npt.NDArray[np.int64],
                 from tyre_ros.core.brush_exact import evaluate_scalar_exact
                 result = evaluate_scalar_exact(segment.model.brush, inputs['speed'],
                                                inputs['slip'], inputs['alpha'], inputs['fz'])
+            elif exact and segment.model.kind == 'magic_formula':   # the same, or None
+                from tyre_ros.core.mf_exact import evaluate_mf_exact
+                result = evaluate_mf_exact(segment.model.tyre, inputs['speed'],
+                                           inputs['slip'], inputs['alpha'], inputs['fz'],
+                                           inputs['camber'])
             if result is None:
                 result = segment.model.evaluate(
                     vx=inputs['speed'], slip=inputs['slip'], alpha=inputs['alpha'],
