@@ -209,3 +209,34 @@ def test_stream_warns_as_the_whole_bag_replay(tmp_path) -> None:
         (w, n): v for w, data in replay.wheels.items() for n, v in data.inputs.items()})
     assert len(expected) == 2, expected
     assert report.warnings == expected
+
+
+def test_exact_magic_formula_where_the_scalar_path_raises(tmp_path) -> None:
+    """A Magic Formula sample whose scalar path raises: the node computed it alone (its
+    call of one sample went to numpy's path); the exact replay does the same for it and
+    keeps the scalar path's bits for the others (a window at once would give numpy's bits
+    to all)."""
+    from tyre_ros.node.ros_params import ModelBuilder
+    from tyre_ros.replay.engine import evaluate_exact, node_defaults
+    tir = tmp_path / 'raising.tir'   # exp(PKX3 dfz) overflows in Python at large loads
+    tir.write_text('\n'.join('PKX3 = 3' if line.split('=')[0].strip() == 'PKX3' else line
+                             for line in Path(TIR).read_text().splitlines()) + '\n')
+    values = {**node_defaults(), 'model': 'magic_formula', 'magic_formula.tir_file': str(tir)}
+    model = ModelBuilder().candidate(values, changed=['magic_formula.tir_file'])
+    rng = np.random.default_rng(4)
+    n = 300
+    cols = {'speed': rng.uniform(5, 30, n), 'slip': rng.uniform(-0.2, 0.2, n),
+            'alpha': rng.uniform(-0.1, 0.1, n), 'fz': rng.uniform(2000, 6000, n),
+            'camber': np.where(rng.random(n) < 0.5, 0.0, rng.uniform(-0.05, 0.05, n))}
+    cols['fz'][[3, 150, 151, 299]] = 1e6
+    got = evaluate_exact(model, cols, True)
+    names = ('fx', 'fy', 'mz', 'mx', 'my', 'status')
+    node = [model.evaluate(vx=cols['speed'][i:i + 1], slip=cols['slip'][i:i + 1],
+                           alpha=cols['alpha'][i:i + 1], fz=cols['fz'][i:i + 1],
+                           camber=cols['camber'][i:i + 1], path='scalar') for i in range(n)]
+    for name in names:
+        want = np.concatenate([np.asarray(getattr(r, name)) for r in node])
+        assert np.asarray(getattr(got, name)).tobytes() == want.tobytes(), name
+    whole = model.evaluate(vx=cols['speed'], slip=cols['slip'], alpha=cols['alpha'],
+                           fz=cols['fz'], camber=cols['camber'], path='scalar')
+    assert np.asarray(whole.fx).tobytes() != np.asarray(got.fx).tobytes()   # the case is real

@@ -233,7 +233,7 @@ def run_replay(bag: Bag, layout: Layout, *, overrides: Mapping[str, Any] | None 
     if columnar.applies(pending, values):
         # one parameter set, steady: the columnar path (same samples as InputSync's)
         aligned = columnar.align_events(layout.wheels, events, policy, values, ticks)
-        return Replay(layout, segments, _evaluate_columns(aligned, segments[0], exact),
+        return Replay(layout, segments, _evaluate_columns(aligned, segments[0], exact, policy),
                       policy, bool(node_name), notes)
     samples: list[tuple[Any, int]] = []
     calls: list[int] = []         #: index in ``samples`` where each node computation starts
@@ -355,29 +355,60 @@ def _evaluate(wheels: Sequence[str], samples: list[tuple[Any, int]], segments: l
     return out
 
 
+def evaluate_exact(model: Any, cols: Mapping[str, npt.NDArray[np.float64]],
+                   one_sample_calls: bool, angles: bool = True) -> Any:
+    """One wheel's samples through ``model`` with the bits of the node's scalar path: the
+    brush by ``brush_exact``, the Magic Formula by ``mf_exact``, else (or where those cannot
+    vouch) ``model.evaluate(path='scalar')``.
+
+    ``one_sample_calls``: the node computed each sample in a call of its own
+    (``all_inputs``, ``any_input``). Where a Magic Formula sample's scalar path raises, the
+    node took numpy's path for that sample's call alone; a batch evaluated at once would
+    take it for every sample, so the batch is halved until the raising samples stand alone
+    and each is computed as the node did. (``timer`` calls hold every wheel of a tick: the
+    batch keeps the scalar path's rule, as before.)"""
+    vx, slip, alpha, fz, camber = (cols[k] for k in ('speed', 'slip', 'alpha', 'fz',
+                                                     'camber'))
+    if model.kind == 'brush':
+        from tyre_ros.core.brush_exact import evaluate_scalar_exact
+        brush = evaluate_scalar_exact(model.brush, vx, slip, alpha, fz, angles=angles)
+        if brush is not None:
+            return brush
+    elif model.kind == 'magic_formula':
+        from tyre_ros.core.mf_exact import evaluate_mf_exact
+        mf = evaluate_mf_exact(model.tyre, vx, slip, alpha, fz, camber)
+        if mf is not None:
+            return mf
+        if one_sample_calls and vx.size > 1:
+            mid = vx.size // 2
+            parts = [evaluate_exact(model, {k: v[sel] for k, v in cols.items()}, True)
+                     for sel in (slice(None, mid), slice(mid, None))]
+            return _joined(parts)
+    return model.evaluate(vx=vx, slip=slip, alpha=alpha, fz=fz, camber=camber, path='scalar')
+
+
+def _joined(parts: Sequence[Any]) -> ColumnResult:
+    """Model results of consecutive samples as one."""
+    datas = [{**r.columns(), **r.patch_columns(), 'mx': np.asarray(r.mx),
+              'my': np.asarray(r.my), 'status': np.asarray(r.status)} for r in parts]
+    return ColumnResult({k: np.concatenate([np.asarray(d[k]) for d in datas])
+                         for k in datas[0]}, tuple(parts[0].patch_columns()))
+
+
 def _evaluate_columns(aligned: Mapping[str, tuple[npt.NDArray[np.int64],
                                                    dict[str, npt.NDArray[np.float64]]]],
-                      segment: Segment, exact: bool) -> dict[str, WheelReplay]:
+                      segment: Segment, exact: bool, policy: str) -> dict[str, WheelReplay]:
     """``_evaluate`` for the columnar path: one segment, each wheel in one model call."""
     out: dict[str, WheelReplay] = {}
     for wheel, (t, inputs) in aligned.items():
         replay = WheelReplay(wheel, t, inputs, np.zeros(t.size, dtype=np.int32))
         if t.size:
-            result: ModelResult | None = None
-            if exact and segment.model.kind == 'brush':   # the scalar path's bits, on arrays
-                from tyre_ros.core.brush_exact import evaluate_scalar_exact
-                result = evaluate_scalar_exact(segment.model.brush, inputs['speed'],
-                                               inputs['slip'], inputs['alpha'], inputs['fz'])
-            elif exact and segment.model.kind == 'magic_formula':   # the same, or None
-                from tyre_ros.core.mf_exact import evaluate_mf_exact
-                result = evaluate_mf_exact(segment.model.tyre, inputs['speed'],
-                                           inputs['slip'], inputs['alpha'], inputs['fz'],
-                                           inputs['camber'])
-            if result is None:
+            if exact:   # the scalar path's bits, on arrays
+                result = evaluate_exact(segment.model, inputs, policy != 'timer')
+            else:
                 result = segment.model.evaluate(
                     vx=inputs['speed'], slip=inputs['slip'], alpha=inputs['alpha'],
-                    fz=inputs['fz'], camber=inputs['camber'],
-                    path='scalar' if exact else 'auto')
+                    fz=inputs['fz'], camber=inputs['camber'], path='auto')
             replay.results.append((np.arange(t.size, dtype=np.intp), result))
         out[wheel] = replay
     return out

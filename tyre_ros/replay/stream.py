@@ -221,23 +221,13 @@ def _evaluate(model: Any, cols: Mapping[str, npt.NDArray[np.float64]], exact: bo
             model, wheel, t, cols['speed'], cols['slip'], cols['alpha'], cols['fz'],
             cols['camber'])
         return ColumnResult(data, patch_keys)
-    result: Any = None
-    if exact and model.kind == 'brush':
-        from tyre_ros.core.brush_exact import evaluate_scalar_exact
-        result = evaluate_scalar_exact(model.brush, cols['speed'], cols['slip'],
-                                       cols['alpha'], cols['fz'], angles=angles)
-    elif exact and model.kind == 'magic_formula':
-        # the scalar path's bits on arrays; None where it cannot vouch for them
-        from tyre_ros.core.mf_exact import evaluate_mf_exact
-        result = evaluate_mf_exact(model.tyre, cols['speed'], cols['slip'], cols['alpha'],
-                                   cols['fz'], cols['camber'])
-    if result is None:
-        # fast mode: numpy's path for every window, as the whole-bag replay of any bag of
-        # more than SMALL_BATCH samples (a window's size must not pick the path)
-        result = model.evaluate(vx=cols['speed'], slip=cols['slip'], alpha=cols['alpha'],
-                                fz=cols['fz'], camber=cols['camber'],
-                                path='scalar' if exact else 'vector')
-    return result
+    if exact:   # the node's calls here: one sample each
+        from tyre_ros.replay.engine import evaluate_exact
+        return evaluate_exact(model, cols, True, angles=angles)
+    # fast mode: numpy's path for every window, as the whole-bag replay of any bag of more
+    # than SMALL_BATCH samples (a window's size must not pick the path)
+    return model.evaluate(vx=cols['speed'], slip=cols['slip'], alpha=cols['alpha'],
+                          fz=cols['fz'], camber=cols['camber'], path='vector')
 
 
 def _warnings(layout: Layout, mapped: Mapping[tuple[str, str], _Range]) -> list[str]:
