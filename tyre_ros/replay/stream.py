@@ -203,10 +203,10 @@ def _stream(bag: Bag, layout: Layout, out: str | Path, *, overrides: dict[str, A
             writer = WindowWriter(out, layout.namespace, wheels, values, model.kind,
                                   patches=patches, compression=compression)
         counts = writer.close()
-        writer = None
-    finally:
+    except BaseException as exc:   # the bag finished with what it got; the error goes on
         if writer is not None:
-            writer.close()
+            writer.__exit__(type(exc), exc, exc.__traceback__)
+        raise
     warnings = _warnings(layout, mapped)
     return StreamReport(sum(per_wheel.values()), per_wheel, invalid, counts, policy, notes,
                         windows, warnings)
