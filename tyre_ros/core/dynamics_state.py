@@ -126,8 +126,10 @@ class WheelDynamics:
 
         Steady: ``model.evaluate`` on the batch. Relaxation: ``step_transient`` from each
         wheel's state over its own ``dt``; the result then also has ``slip_transient``,
-        ``alpha_transient``, ``sigma_x`` and ``sigma_y``. Raises whatever the model raises
-        (the state is then unchanged).
+        ``alpha_transient``, ``sigma_x`` and ``sigma_y``. Raises whatever the model raises;
+        the relaxation state (deflections, last time) is then unchanged, but a wheel whose
+        gap or backward clock was seen for this batch has already counted it (``gaps``,
+        ``time_backwards``) and stays not started, so the next batch starts it from steady.
         """
         vx = [s.speed for s in samples]
         slip = [s.slip for s in samples]
