@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_replay_columnar import damaged
 
 from tyre_ros.bag import BagError, BagWriter, open_bag
 from tyre_ros.replay import columnar_read
@@ -537,15 +538,7 @@ def test_damaged_files(tmp_path, monkeypatch, compression) -> None:
     second_data = next(second.glob('*.mcap')).read_bytes()
     r = random.Random(12)
     for i in range(30):
-        b = bytearray(data)
-        kind = i % 3
-        if kind == 0:
-            b = b[:r.randrange(len(b) // 4, len(b))]
-        elif kind == 1:
-            for _ in range(r.randint(1, 3)):
-                b[r.randrange(len(b))] ^= 1 << r.randrange(8)
-        else:
-            b[r.randrange(8, len(b) - 8)] ^= 0xFF
+        b = damaged(data, r, i % 3)
         if i % 2:
             path = tmp_path / f'bad{i}.mcap'
             path.write_bytes(bytes(b))

@@ -4,6 +4,8 @@ optional camber, per-input timeouts, constants), and the fast replay = the seque
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -205,6 +207,21 @@ def test_engine_columnar_with_a_constant_and_own_timeout(tmp_path, monkeypatch) 
 
 # --- the reader: whole chunks with numpy = message by message ------------------------------
 
+def damaged(data: bytes, rng: Any, kind: int) -> bytearray:
+    """``data`` damaged by ``rng`` (a ``random.Random``): kind 0 truncated (to between a
+    quarter and all but one byte), 1 one to three bit flips, 2 one byte inverted away from
+    the ends."""
+    b = bytearray(data)
+    if kind == 0:
+        return b[:rng.randrange(len(b) // 4, len(b))]
+    if kind == 1:
+        for _ in range(rng.randint(1, 3)):
+            b[rng.randrange(len(b))] ^= 1 << rng.randrange(8)
+    else:
+        b[rng.randrange(8, len(b) - 8)] ^= 0xFF
+    return b
+
+
 def _collect_both(path, monkeypatch, maps=()):
     """(fast, slow) as (Events or the error text, skips, warnings)."""
     from tyre_ros.bag import BagError, open_bag
@@ -304,16 +321,7 @@ def test_damaged_files_read_alike(tmp_path, monkeypatch) -> None:
         data = next(src.glob('*.mcap')).read_bytes()
         rng = random.Random(11)
         for i in range(24):
-            b = bytearray(data)
-            kind = i % 3
-            if kind == 0:
-                b = b[:rng.randrange(len(b) // 4, len(b))]
-            elif kind == 1:
-                for _ in range(rng.randint(1, 3)):
-                    b[rng.randrange(len(b))] ^= 1 << rng.randrange(8)
-            else:
-                at = rng.randrange(8, len(b) - 8)
-                b[at] ^= 0xFF
+            b = damaged(data, rng, i % 3)
             path = tmp_path / f'bad_{compression}_{i}.mcap'
             path.write_bytes(bytes(b))
             fast, slow, _ = _collect_both(path, monkeypatch)
